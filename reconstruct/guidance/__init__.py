@@ -4,8 +4,8 @@ Backends share one interface (:class:`Guidance`): ``guidance(images, prompt, ste
 with ``images`` (B, 3, H, W) in [0, 1] returns a :class:`GuidanceOutput` whose ``loss`` has the
 gradient ``w(t) (eps_hat - eps) / B`` w.r.t. the backend's latents. ``make_guidance`` builds one
 by name: ``"none"`` (:class:`NoGuidance`) or ``"sd"`` (:class:`StableDiffusionGuidance`, needs the
-``sd`` extra and a model folder). The embedded CPU prior (``"prior"``) plugs into
-:func:`score_distillation` with its own noise model.
+``sd`` extra and a model folder) or ``"prior"`` (:class:`reconstruct.guidance.prior.PriorGuidance`,
+the embedded normal-map prior trained by ``tactbench prior train``).
 
 ``stable_diffusion`` imports diffusers only when a backend is built, so importing this package
 never needs the ``sd`` extra.
@@ -73,7 +73,8 @@ def make_guidance(name: str, **kwargs: Any) -> Guidance:
     ``"none"``: :class:`NoGuidance` (no arguments). ``"sd"``: :class:`StableDiffusionGuidance`
     with ``kwargs`` (``model`` or its alias ``sd_model``: the ``--sd-model`` folder; ``config``,
     ``device``, ``dtype``, ``resolution``, ``allow_download``, ...). ``"prior"``: the embedded
-    CPU prior (not available yet).
+    prior with ``kwargs`` ``weights`` (default: the shipped ``assets/prior/prior.pt``),
+    ``config``, ``model``.
     """
     if name == "none":
         return NoGuidance()
@@ -87,8 +88,7 @@ def make_guidance(name: str, **kwargs: Any) -> Guidance:
             )
         return StableDiffusionGuidance(**kwargs)
     if name == "prior":
-        raise TactbenchError(
-            "the embedded prior is not available yet; use --guidance sd --sd-model DIR "
-            "or tactile-only"
-        )
+        from reconstruct.guidance.prior.guidance import PriorGuidance
+
+        return PriorGuidance(**kwargs)
     raise TactbenchError(f"unknown guidance {name!r}; use one of: {', '.join(GUIDANCE_NAMES)}")

@@ -96,6 +96,8 @@ def test_training_lowers_the_loss_and_weights_round_trip(tmp_path):
     data = np.stack([np.concatenate([p, s[:, None]], 1) for p, s in samples])
     with torch_threads(1):
         dec, codes, log = fit_decoder(data, cfg, seed=0)
+        _, codes2, log2 = fit_decoder(data, cfg, seed=0)
+    assert np.array_equal(codes, codes2) and log["final_loss"] == log2["final_loss"]  # seeded
     curve = log["loss_curve"]
     assert log["steps_done"] == 300 and codes.shape == (2, 8) and len(curve) == 3
     zero = np.mean(np.abs(np.clip(data[..., 3], -0.05, 0.05)))  # loss of a zero decoder
