@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from tactbench import __version__
+from tactbench.cli_prior import add_prior_commands
 from tactbench.errors import TactbenchError
 from tactbench.eval.commands import add_commands as add_eval_commands
 from tactbench.units import parse_length, parse_length_range
@@ -222,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     tsdf.set_defaults(func=_cmd_train_touchsdf, passes_extra=True)
 
     add_eval_commands(sub)
+    add_prior_commands(sub)
     return parser
 
 

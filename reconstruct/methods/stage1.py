@@ -46,6 +46,7 @@ from reconstruct.render import (
     Rays,
     get_profile,
     inv_s_from_variance,
+    object_fov,
     orbit_cameras,
     render_normal_maps,
     render_rays,
@@ -327,7 +328,8 @@ def fit_stage1(
         if guided:
             g_tac = _grads(params)
             opt.zero_grad(set_to_none=True)
-            cams, k = orbit_cameras(bound, config.views, g, size=config.render_size)
+            cams, k = orbit_cameras(bound, config.views, g, size=config.render_size,
+                                    fov_deg=object_fov(config.bound_margin))
             images = render_normal_maps(field, cams, k, config.render_size,
                                         inv_s_from_variance(variance, r), neus, bound, g)
             out = guidance(images, prompt, step, g)  # type: ignore[misc]

@@ -219,6 +219,15 @@ def orbit_poses(
     return look_at(c + distance.float()[:, None] * offset, c)
 
 
+def object_fov(margin: float, distance: float = 2.5) -> float:
+    """Field of view (deg) in which a sphere of radius ``bound.radius / margin`` (the object the
+    touches spread over, when the bound is ``margin`` x their reach) fills the image from
+    ``distance`` bound radii: ``2 asin(1 / (distance * margin))``."""
+    if not distance * margin > 1.0:
+        raise TactbenchError(f"distance x margin must exceed 1, got {distance} x {margin}")
+    return math.degrees(2.0 * math.asin(1.0 / (distance * margin)))
+
+
 def orbit_cameras(
     bound: BoundLike,
     n: int,

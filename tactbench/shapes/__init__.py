@@ -1,12 +1,23 @@
 """Shapes: procedural benchmark objects, user meshes, normalisation and object sets.
 
 Every mesh handed on is in the normalised frame (bounding-box centre at the origin,
-bounding-box diagonal 1; vessels and guitars stand along +y).
+bounding-box diagonal 1; vessels and guitars stand along +y). ``EXTRA_CATEGORIES`` are six
+more procedural categories (not in the benchmark) for training the normal-map prior.
 """
 
 from tactbench.shapes.files import MESH_SUFFIXES, SHAPENET_SYNSETS
 from tactbench.shapes.normalize import normalize_mesh, validate_mesh
-from tactbench.shapes.procedural import CATEGORIES, PROMPTS, describe, make_shape, sample_params
+from tactbench.shapes.procedural import (
+    CATEGORIES,
+    EXTRA_CATEGORIES,
+    PRIOR_CATEGORIES,
+    PRIOR_PROMPTS,
+    PROMPTS,
+    describe,
+    make_shape,
+    rng_for,
+    sample_params,
+)
 from tactbench.shapes.sets import (
     OBJECT_SETS,
     load_object_mesh,
@@ -18,8 +29,11 @@ from tactbench.shapes.specs import ObjectSpec, ShapeWarning
 
 __all__ = [
     "CATEGORIES",
+    "EXTRA_CATEGORIES",
     "MESH_SUFFIXES",
     "OBJECT_SETS",
+    "PRIOR_CATEGORIES",
+    "PRIOR_PROMPTS",
     "PROMPTS",
     "SHAPENET_SYNSETS",
     "ObjectSpec",
@@ -30,6 +44,7 @@ __all__ = [
     "normalize_mesh",
     "object_set",
     "resolve_shapes",
+    "rng_for",
     "sample_params",
     "train_seeds",
     "validate_mesh",

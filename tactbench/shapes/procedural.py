@@ -1,9 +1,14 @@
-"""Seeded procedural shapes for the six benchmark categories.
+"""Seeded procedural shapes: the six benchmark categories and six extra prior categories.
 
 ``make_shape(category, seed)`` draws a frozen parameter set from the seed, builds the solid in
 centimetres with ``trimesh.creation`` primitives and manifold3d booleans, and returns it in the
 normalised frame (bounding-box centre at the origin, bounding-box diagonal 1). Vessels stand
 along +y; the camera's lens points along +z; the guitar's neck points along +y, its top faces +z.
+
+``EXTRA_CATEGORIES`` (airplane, can, cup, lamp, tin, vase) are never used by the benchmark;
+they only widen the corpus the 2D normal-map prior is trained on (``PRIOR_CATEGORIES``).
+Cans, cups, lamps, tins and vases stand along +y; an airplane's nose points along +z, its
+wings span x and its fin points up along +y.
 """
 
 from __future__ import annotations
@@ -16,11 +21,26 @@ import numpy as np
 import trimesh
 
 from tactbench.errors import TactbenchError
-from tactbench.shapes import camera, guitar, open_vessels, vessels
+from tactbench.shapes import (
+    aircraft,
+    camera,
+    containers,
+    cups,
+    guitar,
+    hollowware,
+    lamp,
+    open_vessels,
+    vessels,
+)
 from tactbench.shapes.normalize import normalize_mesh
 
 CATEGORIES: tuple[str, ...] = ("bottle", "bowl", "camera", "guitar", "jar", "mug")
+EXTRA_CATEGORIES: tuple[str, ...] = ("airplane", "can", "cup", "lamp", "tin", "vase")
+PRIOR_CATEGORIES: tuple[str, ...] = CATEGORIES + EXTRA_CATEGORIES
 PROMPTS: dict[str, str] = {c: f"a {c}" for c in CATEGORIES}
+PRIOR_PROMPTS: dict[str, str] = {
+    c: f"{'an' if c[0] in 'aeiou' else 'a'} {c}" for c in PRIOR_CATEGORIES
+}
 
 _REGISTRY: dict[str, tuple[Callable[[np.random.Generator, int], Any], Callable, Callable]] = {
     "bottle": (vessels.sample_bottle, vessels.build_bottle, vessels.describe_bottle),
@@ -29,13 +49,20 @@ _REGISTRY: dict[str, tuple[Callable[[np.random.Generator, int], Any], Callable, 
     "guitar": (guitar.sample_guitar, guitar.build_guitar, guitar.describe_guitar),
     "jar": (vessels.sample_jar, vessels.build_jar, vessels.describe_jar),
     "mug": (open_vessels.sample_mug, open_vessels.build_mug, open_vessels.describe_mug),
+    # extra categories for the prior only
+    "airplane": (aircraft.sample_airplane, aircraft.build_airplane, aircraft.describe_airplane),
+    "can": (containers.sample_can, containers.build_can, containers.describe_can),
+    "cup": (cups.sample_cup, cups.build_cup, cups.describe_cup),
+    "lamp": (lamp.sample_lamp, lamp.build_lamp, lamp.describe_lamp),
+    "tin": (containers.sample_tin, containers.build_tin, containers.describe_tin),
+    "vase": (hollowware.sample_vase, hollowware.build_vase, hollowware.describe_vase),
 }
 
 
 def _check(category: str, seed: int) -> None:
     if category not in _REGISTRY:
         raise TactbenchError(
-            f"unknown shape category '{category}'; choose one of {', '.join(CATEGORIES)}"
+            f"unknown shape category '{category}'; choose one of {', '.join(PRIOR_CATEGORIES)}"
         )
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise TactbenchError(f"shape seed must be a non-negative integer, got {seed!r}")
@@ -51,7 +78,8 @@ def sample_params(category: str, seed: int) -> Any:
     """Frozen parameter dataclass of ``category`` drawn from ``seed`` (same seed, same params).
 
     The main style of each category (shoulder, wall family, camera type, guitar type, lid,
-    handle shape) cycles with ``seed`` so that any run of consecutive seeds covers all styles.
+    handle shape; airplane, can, cup, lamp, tin and vase type) cycles with ``seed`` so that any
+    run of consecutive seeds covers all styles.
     """
     rng = rng_for(category, seed)
     return _REGISTRY[category][0](rng, int(seed))

@@ -183,7 +183,7 @@ def test_bad_category_and_seed():
     with pytest.raises(TactbenchError, match="non-negative integer"):
         sample_params("mug", 1.5)
     with pytest.raises(TactbenchError, match="unknown shape category"):
-        describe("cup", 0)
+        describe("teapot", 0)
 
 
 def test_fast_enough():

@@ -1,0 +1,69 @@
+"""DDPM noise schedule, the training loss and a DDIM sampler for the embedded prior.
+
+Images are ``(B, 3, H, W)`` in [-1, 1] (normal maps mapped ``2 * rgb - 1``). The forward process
+is ``x_t = sqrt(a_t) x_0 + sqrt(1 - a_t) eps`` with ``a_t = alphas_cumprod[t]``, t in
+``[0, T)``; the model predicts ``eps``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+EpsFn = Callable[[Tensor, Tensor, Tensor], Tensor]
+
+
+def linear_alphas_cumprod(steps: int = 1000, beta_start: float = 1e-4,
+                          beta_end: float = 0.02) -> Tensor:
+    """(steps,) float32 ``alphas_cumprod`` of the DDPM linear beta schedule."""
+    betas = torch.linspace(beta_start, beta_end, steps, dtype=torch.float64)
+    return torch.cumprod(1.0 - betas, dim=0).float()
+
+
+def add_noise(x0: Tensor, t: Tensor, noise: Tensor, alphas_cumprod: Tensor) -> Tensor:
+    """``x_t`` for images x0 (B, C, H, W), timesteps t (B,) and noise like x0."""
+    a = alphas_cumprod[t].reshape(-1, 1, 1, 1)
+    return a.sqrt() * x0 + (1.0 - a).sqrt() * noise
+
+
+def denoising_loss(eps_model: EpsFn, x0: Tensor, cond: Tensor, alphas_cumprod: Tensor,
+                   generator: torch.Generator | None = None,
+                   t: Tensor | None = None) -> Tensor:
+    """Mean squared error of the predicted noise (the DDPM "simple" loss), t uniform unless given.
+
+    x0 (B, 3, H, W) in [-1, 1]; cond (B, D) prompt vectors. Differentiable w.r.t. the model.
+    """
+    b = x0.shape[0]
+    if t is None:
+        t = torch.randint(0, alphas_cumprod.shape[0], (b,), generator=generator)
+    noise = torch.randn(x0.shape, generator=generator)
+    pred = eps_model(add_noise(x0, t, noise, alphas_cumprod), t, cond)
+    return (pred - noise).pow(2).mean()
+
+
+@torch.no_grad()
+def ddim_sample(eps_model: EpsFn, cond: Tensor, uncond: Tensor, alphas_cumprod: Tensor,
+                shape: tuple[int, int, int, int], steps: int = 50, guidance_scale: float = 3.0,
+                generator: torch.Generator | None = None) -> Tensor:
+    """Deterministic DDIM (eta 0) samples (B, 3, H, W) in [-1, 1] with classifier-free guidance.
+
+    cond / uncond: (1 or B, D) prompt and null vectors; guidance_scale s: standard CFG
+    ``eps_u + s (eps_c - eps_u)`` (s = 1: conditional only).
+    """
+    b = shape[0]
+    cond, uncond = cond.expand(b, -1), uncond.expand(b, -1)
+    num_t = alphas_cumprod.shape[0]
+    ts = torch.linspace(num_t - 1, 0, steps).round().long()
+    x = torch.randn(shape, generator=generator)
+    for i, t in enumerate(ts):
+        tt = t.repeat(b)
+        e_u, e_c = eps_model(torch.cat([x, x]), torch.cat([tt, tt]),
+                             torch.cat([uncond, cond])).chunk(2)
+        eps = e_u + guidance_scale * (e_c - e_u)
+        a = alphas_cumprod[t]
+        a_prev = alphas_cumprod[ts[i + 1]] if i + 1 < len(ts) else torch.tensor(1.0)
+        x0 = ((x - (1 - a).sqrt() * eps) / a.sqrt()).clamp(-1.0, 1.0)
+        x = a_prev.sqrt() * x0 + (1 - a_prev).sqrt() * eps
+    return x.clamp(-1.0, 1.0)

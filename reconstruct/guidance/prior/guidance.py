@@ -1,0 +1,56 @@
+"""``PriorGuidance``: score distillation from the embedded prior (``--guidance prior``).
+
+Same interface as the Stable Diffusion backend: normal maps (B, 3, H, W) in [0, 1] are resized
+to the prior's resolution (area averaging, differentiable), mapped to [-1, 1] and passed to
+:func:`reconstruct.guidance.sds.score_distillation` with the prior's UNet as the noise model,
+the prompt vector as the condition and the empty-prompt vector as the unconditional input.
+"""
+
+from __future__ import annotations
+
+import os
+
+import torch
+import torch.nn.functional as F  # noqa: N812 - the usual alias
+from torch import Tensor
+
+from reconstruct.guidance.base import GuidanceConfig, GuidanceOutput
+from reconstruct.guidance.prior.model import PriorModel, load_prior
+from reconstruct.guidance.sds import score_distillation
+
+
+def to_prior_input(images: Tensor, resolution: int) -> Tensor:
+    """(B, 3, H, W) in [0, 1] -> (B, 3, resolution, resolution) in [-1, 1] (area resize)."""
+    if images.shape[-1] != resolution or images.shape[-2] != resolution:
+        images = F.interpolate(images, size=(resolution, resolution), mode="area")
+    return images * 2.0 - 1.0
+
+
+class PriorGuidance:
+    """SDS with the embedded normal-map prior (CPU, float32)."""
+
+    name = "prior"
+
+    def __init__(self, weights: str | os.PathLike | None = None,
+                 config: GuidanceConfig | None = None, model: PriorModel | None = None) -> None:
+        """weights: a ``prior.pt`` (default: the shipped one); model: a ready model instead."""
+        self.model = model.eval() if model is not None else load_prior(weights)
+        self.model.requires_grad_(False)
+        self.config = config or GuidanceConfig.profile("cpu-fast")
+        self._cond: dict[str, Tensor] = {}
+
+    def embedding(self, prompt: str) -> Tensor:
+        """(1, D) prompt vector (cached)."""
+        if prompt not in self._cond:
+            with torch.no_grad():
+                self._cond[prompt] = self.model.embed([prompt])
+        return self._cond[prompt]
+
+    def __call__(self, images: Tensor, prompt: str, step: int,
+                 generator: torch.Generator | None = None) -> GuidanceOutput:
+        x = to_prior_input(images.float(), self.model.config.resolution)
+        out = score_distillation(x, self.model, self.model.alphas_cumprod,
+                                 self.embedding(prompt), self.embedding(""), self.config, step,
+                                 generator)
+        out.info["unknown_words"] = self.model.vocab.unknown(prompt)
+        return out

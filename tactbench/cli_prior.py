@@ -1,0 +1,152 @@
+"""Argparse wiring of ``tactbench prior render | train | sample`` (the embedded shape prior).
+
+Handlers import torch and the prior lazily, so ``tactbench --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from tactbench.errors import TactbenchError
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from reconstruct.guidance.prior.data import PriorDataConfig, render_training_set
+    from tactbench.shapes.procedural import PRIOR_CATEGORIES
+
+    cats = PRIOR_CATEGORIES if args.categories == "all" else tuple(args.categories.split(","))
+    cfg = PriorDataConfig(categories=cats, shapes=args.shapes, views=args.views,
+                          resolution=args.resolution, seed=args.seed)
+    t0 = time.perf_counter()
+    say = None if args.quiet else (lambda m: print(f"  {m}", flush=True))
+    out = render_training_set(cfg, args.out, say)
+    n = len(cats) * cfg.shapes * cfg.views
+    print(f"wrote {out}: {n} normal maps {cfg.resolution}x{cfg.resolution} of {len(cats)} "
+          f"categories x {cfg.shapes} shapes x {cfg.views} views in "
+          f"{time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from reconstruct.guidance.prior.model import default_weights
+    from reconstruct.guidance.prior.train import PriorData, PriorTrainConfig, train_prior
+
+    data = PriorData.load(args.data)
+    cfg = PriorTrainConfig(steps=args.steps, batch=args.batch, threads=args.threads,
+                           seed=args.seed)
+    out = Path(args.out) if args.out else default_weights()
+    bar = tqdm(total=cfg.steps, desc="prior", unit="step", disable=args.quiet)
+
+    def progress(step: int, loss: float) -> None:
+        bar.n = step
+        bar.set_postfix(loss=f"{loss:.4f}", refresh=False)
+        bar.refresh()
+
+    log = train_prior(data, cfg, out, progress)
+    bar.close()
+    manifest = {
+        "weights": out.name,
+        "command": "tactbench prior render --out prior_data.npz && tactbench prior train "
+                   f"--data prior_data.npz --steps {cfg.steps} --batch {cfg.batch} "
+                   f"--threads {cfg.threads} --seed {cfg.seed}",
+        "data": {"file": str(args.data), "categories": list(data.categories),
+                 "shapes_per_category": int(data.images.shape[1]),
+                 "views_per_shape": int(data.images.shape[2]),
+                 "resolution": int(data.images.shape[3]),
+                 "seeds": "the first shapes_per_category of tactbench.shapes.train_seeds()"},
+        **{k: log[k] for k in ("steps", "final_loss", "val_loss", "wall_seconds", "threads",
+                               "code_version", "torch", "loss_curve_per_100_steps", "config")},
+        "size_bytes": out.stat().st_size,
+    }
+    (out.parent / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB): {cfg.steps} steps, final loss "
+          f"{log['final_loss']:.4f}, held-out loss {log['val_loss']}, "
+          f"{log['wall_seconds'] / 60:.1f} min")
+    return 0
+
+
+def save_image_grid(images, labels: list[str], path: str) -> None:
+    """(P, N, H, W, 3) images in [0, 1] -> a PNG with one labelled row per prompt."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n_rows, n_cols = images.shape[:2]
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(1.2 * n_cols, 1.3 * n_rows), squeeze=False)
+    for i in range(n_rows):
+        for j in range(n_cols):
+            axes[i, j].imshow(images[i, j], interpolation="nearest")
+            axes[i, j].set_axis_off()
+        axes[i, 0].set_title(labels[i], loc="left", fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _cmd_sample(args: argparse.Namespace) -> int:
+    import numpy as np
+    import torch
+
+    from reconstruct.guidance.prior.diffusion import ddim_sample
+    from reconstruct.guidance.prior.model import load_prior
+
+    if args.n < 1 or args.steps < 1:
+        raise TactbenchError("--n and --steps must be >= 1")
+    model = load_prior(args.weights)
+    torch.set_num_threads(args.threads)
+    rows = []
+    for prompt in args.prompt:
+        unknown = model.vocab.unknown(prompt)
+        if unknown:
+            print(f"warning: the prior does not know the words {', '.join(unknown)} "
+                  f"(they become <unk>) in {prompt!r}")
+        g = torch.Generator().manual_seed(args.seed)
+        r = model.config.resolution
+        with torch.no_grad():
+            x = ddim_sample(model, model.embed([prompt]), model.embed([""]),
+                            model.alphas_cumprod, (args.n, 3, r, r), args.steps, args.scale, g)
+        rows.append(((x + 1) / 2).permute(0, 2, 3, 1).numpy())
+    save_image_grid(np.stack(rows), args.prompt, args.out)
+    print(f"wrote {args.out}: {len(rows)} prompt(s) x {args.n} samples")
+    return 0
+
+
+def add_prior_commands(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``prior`` with its ``render``, ``train`` and ``sample`` subcommands."""
+    p = subparsers.add_parser("prior", help="the embedded normal-map diffusion prior")
+    sub = p.add_subparsers(dest="prior_command", required=True)
+    r = sub.add_parser("render", help="render the prior's training normal maps (train seeds)")
+    r.add_argument("--out", default="prior_data.npz", help="output .npz (resumable)")
+    r.add_argument("--categories", default="all", help="comma list or 'all' (12 categories)")
+    r.add_argument("--shapes", type=int, default=100, help="shapes per category")
+    r.add_argument("--views", type=int, default=24, help="views per shape")
+    r.add_argument("--resolution", type=int, default=32, help="image side (px)")
+    r.add_argument("--seed", type=int, default=0, help="camera seed")
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(func=_cmd_render)
+    t = sub.add_parser("train", help="train the prior (reproduces assets/prior/prior.pt)")
+    t.add_argument("--data", default="prior_data.npz", help="file from `tactbench prior render`")
+    t.add_argument("--out", default=None, help="weights file (default: assets/prior/prior.pt)")
+    t.add_argument("--steps", type=int, default=6000)
+    t.add_argument("--batch", type=int, default=48)
+    t.add_argument("--threads", type=int, default=2, help="torch threads")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=_cmd_train)
+    s = sub.add_parser("sample", help="draw normal maps for prompts into a PNG grid")
+    s.add_argument("prompt", nargs="+", help='one or more prompts, e.g. "a bottle" "an airplane"')
+    s.add_argument("--out", default="prior_samples.png", help="PNG file")
+    s.add_argument("--n", type=int, default=8, help="samples per prompt")
+    s.add_argument("--steps", type=int, default=50, help="DDIM steps")
+    s.add_argument("--scale", type=float, default=3.0, help="classifier-free guidance scale")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--threads", type=int, default=2)
+    s.add_argument("--weights", default=None, help="prior.pt (default: the shipped weights)")
+    s.set_defaults(func=_cmd_sample)
