@@ -139,6 +139,23 @@ def _cmd_train_touchsdf(args: argparse.Namespace) -> int:
     return train_main(args.extra)
 
 
+DEMO_METHODS = "touchanything,tactile-only,touchsdf,poisson,hull"
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    """generate ci -> eval (touchanything and the baselines) -> table + figure."""
+    out = Path(args.out)
+    data = out / "ci.h5"
+    quiet = ["--quiet"] if args.quiet else []
+    code = main(["generate", "--shapes", "ci", "--touches", "40", "--jobs", str(args.jobs),
+                 "--out", str(data), *quiet])
+    if code:
+        return code
+    return main(["eval", "--data", str(data), "--method", args.methods, "--touches", "20",
+                 "--profile", "cpu-fast", "--jobs", str(args.jobs), "--out",
+                 str(out / "results"), *quiet])
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = argparse.ArgumentParser(
@@ -224,6 +241,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_eval_commands(sub)
     add_prior_commands(sub)
+    demo = sub.add_parser(
+        "demo", help="simulate the ci set, reconstruct it with touchanything and the baselines, "
+        "print the EMD table and write the figure (~15 min on 2 cores)")
+    demo.add_argument("--out", default="demo", help="folder for the dataset and results")
+    demo.add_argument("--jobs", type=int, default=2, help="parallel worker processes")
+    demo.add_argument("--methods", default=DEMO_METHODS, help="comma-separated methods")
+    demo.add_argument("--quiet", action="store_true", help="no per-object progress lines")
+    demo.set_defaults(func=_cmd_demo)
     return parser
 
 

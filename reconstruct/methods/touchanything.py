@@ -1,12 +1,12 @@
 """Method ``touchanything``: stage 1 with score distillation from a shape prior (the paper's).
 
-Guidance (``TouchAnythingConfig.guidance``): ``"prior"`` (default; the embedded CPU prior of
-issue 5), ``"sd"`` (Stable Diffusion on the rendered normal maps, needs ``sd_model``: a local
-diffusers folder such as a copy of stabilityai/stable-diffusion-2-1-base) or ``"none"`` (the
-same as ``tactile-only``). When the chosen prior cannot be used, :meth:`TouchAnythingMethod.check`
-(which ``tactbench eval`` calls once before any job, and ``reconstruct`` calls first) raises a
-one-line TactbenchError naming the options, before any optimisation.
-"""
+Guidance (``TouchAnythingConfig.guidance``): ``"prior"`` (default; the embedded normal-map
+prior, ``assets/prior/prior.pt`` or ``prior_weights``), ``"sd"`` (Stable Diffusion on the
+rendered normal maps, needs ``sd_model``: a local diffusers folder such as a copy of
+stabilityai/stable-diffusion-2-1-base) or ``"none"`` (the same as ``tactile-only``). When the
+chosen prior cannot be used, :meth:`TouchAnythingMethod.check` (which ``tactbench eval`` calls
+once before any job, and ``reconstruct`` calls first) raises a one-line TactbenchError naming
+the options, before any optimisation."""
 
 from __future__ import annotations
 
@@ -31,10 +31,11 @@ OPTIONS = ("use --guidance sd --sd-model DIR (a local Stable Diffusion folder) "
 
 def _cpu_fast_stage1() -> Stage1Config:
     """cpu-fast stage 1 with guidance: tactile-only's cpu-fast, then 300 guided steps of
-    4 views at 64x64, SDS capped at 0.3 x the tactile gradient (PLATFORM.md's guard)."""
+    4 views at 32x32 (the embedded prior's resolution), SDS capped at 0.3 x the tactile
+    gradient (PLATFORM.md's guard)."""
     base = Stage1Config.profile("cpu-fast")
     return dataclasses.replace(base, steps=base.steps + 300, warmup_steps=base.steps, views=4,
-                               render_size=64, w_sds=1.0, sds_grad_ratio=0.3)
+                               render_size=32, w_sds=1.0, sds_grad_ratio=0.3)
 
 
 @dataclass(frozen=True)
@@ -42,18 +43,23 @@ class TouchAnythingConfig(MethodConfig):
     """Settings of ``touchanything``.
 
     stage1: stage-1 optimisation (guidance from ``stage1.warmup_steps`` on; docs/methods.md).
-    guidance: "prior", "sd" or "none" (module docstring); sd_model: the diffusers folder for
-        "sd"; guidance_profile: :class:`GuidanceConfig` profile ("paper": CFG 35 threestudio
+    guidance: "prior", "sd" or "none" (module docstring); prior_weights: a ``prior.pt`` for
+        "prior" (None: the shipped weights); sd_model: the diffusers folder for "sd";
+        guidance_profile: :class:`GuidanceConfig` profile ("paper": CFG 35 threestudio
         form, fantasia3d weighting, annealed t; "cpu-fast": CFG 7.5, fixed t in [0.02, 0.5]).
     sd_resolution: side the normal maps are resized to before the VAE (paper 512).
+    prompt: None (the object's own prompt, e.g. "a mug") or a text that replaces it ("" for the
+        empty prompt; the prompt ablation: ``--set prompt="an airplane"``).
     fallback: as in ``tactile-only``.
     """
 
     stage1: Stage1Config = field(default_factory=_cpu_fast_stage1)
     guidance: str = "prior"
+    prior_weights: str | None = None
     sd_model: str | None = None
     guidance_profile: str = "cpu-fast"
     sd_resolution: int = 512
+    prompt: str | None = None
     fallback: str = "hull"
 
     def __post_init__(self) -> None:
@@ -88,12 +94,13 @@ class TouchAnythingMethod(BaseMethod):
     def check(cls, config: TouchAnythingConfig) -> None:
         """Raise a one-line TactbenchError when ``config``'s guidance cannot be used at all."""
         if config.guidance == "prior":
+            from reconstruct.guidance.prior.model import load_prior
+
             try:
-                make_guidance("prior")
-            except TactbenchError:
-                raise TactbenchError(
-                    f"touchanything needs a shape prior and the embedded one (--guidance prior) "
-                    f"is not available yet; {OPTIONS}") from None
+                load_prior(config.prior_weights)
+            except TactbenchError as err:
+                raise TactbenchError(f"touchanything --guidance prior: {err}; or {OPTIONS}"
+                                     ) from None
         elif config.guidance == "sd":
             if not config.sd_model:
                 raise TactbenchError(f"touchanything --guidance sd needs --sd-model DIR; "
@@ -113,13 +120,17 @@ class TouchAnythingMethod(BaseMethod):
         """The backend of ``config`` (built once per method instance and settings)."""
         if self._given is not None:
             return self._given
-        key = (config.guidance, config.sd_model, config.guidance_profile, config.sd_resolution)
+        key = (config.guidance, config.prior_weights, config.sd_model, config.guidance_profile,
+               config.sd_resolution)
         if key not in self._cache:
             self.check(config)
-            kwargs = {}
+            kwargs: dict = {"config": GuidanceConfig.profile(config.guidance_profile)}
             if config.guidance == "sd":
-                kwargs = {"sd_model": config.sd_model, "resolution": config.sd_resolution,
-                          "config": GuidanceConfig.profile(config.guidance_profile)}
+                kwargs.update(sd_model=config.sd_model, resolution=config.sd_resolution)
+            elif config.guidance == "prior":
+                kwargs.update(weights=config.prior_weights)
+            else:
+                kwargs = {}
             self._cache[key] = make_guidance(config.guidance, **kwargs)
         return self._cache[key]
 
@@ -132,6 +143,7 @@ class TouchAnythingMethod(BaseMethod):
         progress: ProgressCallback | None = None,
     ) -> trimesh.Trimesh:
         guidance = self.guidance_for(config)  # fails clearly before any optimisation
+        prompt = prompt if config.prompt is None else config.prompt
         start = time.perf_counter()
         with torch_threads(config.stage1.threads):
             fld, bound, hist = fit_stage1(obs, guidance, prompt, config.stage1, seed, progress)
@@ -141,5 +153,6 @@ class TouchAnythingMethod(BaseMethod):
         guided = [h for h in hist if "sds_scale" in h]
         if guided:
             mesh.metadata["stage1"]["sds_scale_last"] = round(guided[-1]["sds_scale"], 6)
+        mesh.metadata["stage1"]["prompt"] = prompt
         self.report(progress, 1.0, f"done: {len(mesh.faces)} faces")
         return mesh

@@ -144,6 +144,17 @@ def describe_all() -> list[MethodInfo]:
     return out
 
 
+def applicable_overrides(config: Any, overrides: tuple[tuple[str, str], ...]
+                         ) -> tuple[tuple[str, str], ...]:
+    """The overrides whose top-level key is a field of ``config`` (so that ``--set guidance=sd``
+    reaches ``touchanything`` and leaves ``hull`` alone)."""
+    import dataclasses
+
+    names = {f.name for f in dataclasses.fields(config)} if dataclasses.is_dataclass(config) \
+        else set()
+    return tuple((k, v) for k, v in overrides if k.split(".")[0] in names)
+
+
 def apply_overrides(config: Any, overrides: tuple[tuple[str, str], ...]) -> Any:
     """``config`` with ``--set`` overrides applied; keys may be dotted (``stage1.steps``).
 

@@ -321,18 +321,24 @@ def plan(data: str, methods: list[str], touches: list[int | None], profile: str,
         ids = [o for o in ids if o in set(objects)]
     if not ids:
         raise TactbenchError(f"{data} holds no objects; generate some with `tactbench generate`")
-    cfgs = {}
+    cfgs, own = {}, {}
     for name in methods:
         m = registry.load_method(name)
-        config = registry.apply_overrides(registry.resolve_config(name, m, profile), overrides)
+        base = registry.resolve_config(name, m, profile)
+        own[name] = registry.applicable_overrides(base, overrides)
+        config = registry.apply_overrides(base, own[name])
         registry.check_ready(name, m, config)  # a method that cannot run at all stops here
         cfgs[name] = registry.config_dict(config)
+    unused = [k for k, v in overrides if not any((k, v) in own[n] for n in methods)]
+    if unused:
+        raise TactbenchError(f"--set {unused[0]}: none of the methods {', '.join(methods)} has "
+                             "that setting; see docs/methods.md for each method's fields")
     all_jobs, todo = [], []
     for t in touches:
         for name in methods:
             for oid in ids:
                 job = Job(path, oid, name, profile, t, seed, perception, metric, str(out),
-                          overrides)
+                          own[name])
                 all_jobs.append(job)
                 if not is_done(job, job_key(job, cfgs[name], fingerprint)):
                     todo.append(job)

@@ -185,9 +185,8 @@ def test_no_guidance_is_a_zero_loss_that_backpropagates() -> None:
 
 
 def test_make_guidance_errors_are_one_line() -> None:
-    with pytest.raises(TactbenchError, match="not available yet") as info:
-        make_guidance("prior")
-    assert "--sd-model" in str(info.value) and "tactile-only" in str(info.value)
+    with pytest.raises(TactbenchError, match="not found; train them with `tactbench prior train`"):
+        make_guidance("prior", weights="/no/such/prior.pt")
     with pytest.raises(TactbenchError, match="--sd-model"):
         make_guidance("sd")
     with pytest.raises(TactbenchError, match="unknown guidance 'dreamfusion'"):

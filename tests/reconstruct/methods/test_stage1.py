@@ -110,11 +110,13 @@ def test_touchanything_without_a_prior_stops_before_optimising(obs, monkeypatch)
         raise AssertionError("optimisation started")
 
     monkeypatch.setattr(ta_module, "fit_stage1", boom)
-    cfg = TouchAnythingConfig.profile("cpu-fast")
+    cfg = dataclasses.replace(TouchAnythingConfig.profile("cpu-fast"),
+                              prior_weights="/no/such/prior.pt")
     with pytest.raises(TactbenchError) as err:
         TouchAnythingMethod().reconstruct(obs, "a ball", 0, cfg)
     msg = str(err.value)
-    assert "\n" not in msg and "--guidance sd --sd-model DIR" in msg and "tactile-only" in msg
+    assert "\n" not in msg and "'/no/such/prior.pt' not found" in msg
+    assert "--guidance sd --sd-model DIR" in msg and "tactile-only" in msg
     with pytest.raises(TactbenchError, match="needs --sd-model"):
         TouchAnythingMethod.check(dataclasses.replace(cfg, guidance="sd"))
     with pytest.raises(TactbenchError, match="is not a folder"):
@@ -125,8 +127,6 @@ def test_touchanything_without_a_prior_stops_before_optimising(obs, monkeypatch)
 def test_the_harness_reports_a_method_that_cannot_run_once(tmp_path, capsys):
     from tactbench.cli import main
     from tactbench.dataset import DatasetWriter, ObjectRecord
-    from tactbench.eval import registry
-
     ball = trimesh.creation.icosphere(3)
     ball.apply_scale(0.5 / np.linalg.norm(ball.extents))  # normalised: diagonal 1
     rec = ObjectRecord(object_id="ball_000", category="ball", prompt="a ball", source="test",
@@ -138,12 +138,11 @@ def test_the_harness_reports_a_method_that_cannot_run_once(tmp_path, capsys):
     with DatasetWriter(path, attrs) as w:
         w.write(rec)
     code = main(["eval", "--data", str(path), "--method", "hull,touchanything", "--out",
-                 str(tmp_path / "res"), "--no-figure", "--quiet"])
+                 str(tmp_path / "res"), "--set", "prior_weights=/no/such/prior.pt",
+                 "--no-figure", "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and err.count("error:") == 1 and "--method tactile-only" in err
     assert "Traceback" not in err and not (tmp_path / "res" / "hull").exists()  # no job ran
-    ready, skipped = registry.split_ready(["hull", "touchanything"], "cpu-fast")
-    assert ready == ["hull"] and skipped[0].startswith("touchanything: ")
 
 
 def _tiny_sd(seed: int = 0):

@@ -192,3 +192,15 @@ def test_training_loop_lowers_the_loss_resumes_and_is_seeded(tmp_path) -> None:
     a, b = load_prior(tmp_path / "a.pt"), load_prior(tmp_path / "b.pt")
     for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
         assert torch.equal(pa, pb)
+
+
+def test_prior_commands_fail_with_one_line(tmp_path, capsys) -> None:
+    from tactbench.cli import main
+
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    assert main(["prior", "train", "--data", str(tmp_path / "junk.npz"), "--out",
+                 str(tmp_path / "p.pt")]) == 2
+    assert main(["prior", "sample", "a mug", "--weights", str(tmp_path / "none.pt")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "not a prior training set" in err[0] and "not found" in err[1]
+    assert not (tmp_path / "p.pt").exists()
