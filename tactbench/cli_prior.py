@@ -30,6 +30,16 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _md5(path: str) -> str:
+    import hashlib
+
+    h = hashlib.md5()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -54,7 +64,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         "command": "tactbench prior render --out prior_data.npz && tactbench prior train "
                    f"--data prior_data.npz --steps {cfg.steps} --batch {cfg.batch} "
                    f"--threads {cfg.threads} --seed {cfg.seed}",
-        "data": {"file": str(args.data), "categories": list(data.categories),
+        "data": {"file": str(args.data), "md5": _md5(args.data),
+                 "categories": list(data.categories),
                  "shapes_per_category": int(data.images.shape[1]),
                  "views_per_shape": int(data.images.shape[2]),
                  "resolution": int(data.images.shape[3]),

@@ -46,7 +46,8 @@ class TouchAnythingConfig(MethodConfig):
     guidance: "prior", "sd" or "none" (module docstring); prior_weights: a ``prior.pt`` for
         "prior" (None: the shipped weights); sd_model: the diffusers folder for "sd";
         guidance_profile: :class:`GuidanceConfig` profile ("paper": CFG 35 threestudio
-        form, fantasia3d weighting, annealed t; "cpu-fast": CFG 7.5, fixed t in [0.02, 0.5]).
+        form, fantasia3d weighting, annealed t; "cpu-fast": CFG 7.5, fixed t in [0.02, 0.5]);
+        guidance_scale: None (the profile's) or a CFG scale replacing it.
     sd_resolution: side the normal maps are resized to before the VAE (paper 512).
     prompt: None (the object's own prompt, e.g. "a mug") or a text that replaces it ("" for the
         empty prompt; the prompt ablation: ``--set prompt="an airplane"``).
@@ -58,6 +59,7 @@ class TouchAnythingConfig(MethodConfig):
     prior_weights: str | None = None
     sd_model: str | None = None
     guidance_profile: str = "cpu-fast"
+    guidance_scale: float | None = None
     sd_resolution: int = 512
     prompt: str | None = None
     fallback: str = "hull"
@@ -121,10 +123,13 @@ class TouchAnythingMethod(BaseMethod):
         if self._given is not None:
             return self._given
         key = (config.guidance, config.prior_weights, config.sd_model, config.guidance_profile,
-               config.sd_resolution)
+               config.guidance_scale, config.sd_resolution)
         if key not in self._cache:
             self.check(config)
-            kwargs: dict = {"config": GuidanceConfig.profile(config.guidance_profile)}
+            gcfg = GuidanceConfig.profile(config.guidance_profile)
+            if config.guidance_scale is not None:
+                gcfg = dataclasses.replace(gcfg, guidance_scale=float(config.guidance_scale))
+            kwargs: dict = {"config": gcfg}
             if config.guidance == "sd":
                 kwargs.update(sd_model=config.sd_model, resolution=config.sd_resolution)
             elif config.guidance == "prior":

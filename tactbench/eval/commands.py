@@ -41,8 +41,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a method config field, e.g. guidance=sd, sd_model=DIR, "
                         "stage1.steps=300 (repeatable)")
-    p.add_argument("--guidance", default=None, help="touchanything: prior | sd | none "
-                   "(shorthand for --set guidance=...)")
+    p.add_argument("--guidance", "--prior", dest="guidance", default=None,
+                   help="touchanything: prior | sd | none (shorthand for --set guidance=...)")
     p.add_argument("--sd-model", default=None, help="touchanything: local Stable Diffusion "
                    "folder (shorthand for --set sd_model=DIR)")
     p.add_argument("--no-figure", action="store_true", help="skip the figure")
