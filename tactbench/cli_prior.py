@@ -156,7 +156,9 @@ def add_prior_commands(subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("--out", default="prior_samples.png", help="PNG file")
     s.add_argument("--n", type=int, default=8, help="samples per prompt")
     s.add_argument("--steps", type=int, default=50, help="DDIM steps")
-    s.add_argument("--scale", type=float, default=3.0, help="classifier-free guidance scale")
+    s.add_argument("--scale", type=float, default=1.0,
+                   help="classifier-free guidance scale (1: conditional model only; the small "
+                   "prior over-saturates and bloats shapes at 3 and above)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--threads", type=int, default=2)
     s.add_argument("--weights", default=None, help="prior.pt (default: the shipped weights)")

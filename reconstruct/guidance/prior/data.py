@@ -28,8 +28,7 @@ import trimesh
 
 from reconstruct.render.rays import object_fov, orbit_cameras, pinhole_rays
 from tactbench.errors import TactbenchError
-from tactbench.shapes import describe, make_shape, train_seeds
-from tactbench.shapes.procedural import PRIOR_CATEGORIES
+from tactbench.shapes import PRIOR_CATEGORIES, describe, make_shape, train_seeds
 
 _GL = np.array([1.0, -1.0, -1.0])  # OpenCV camera axes -> OpenGL camera axes
 

@@ -28,7 +28,7 @@ from reconstruct.guidance.prior.diffusion import denoising_loss
 from reconstruct.guidance.prior.model import PriorConfig, PriorModel, save_prior
 from reconstruct.guidance.prior.text import Vocabulary
 from tactbench.errors import TactbenchError
-from tactbench.shapes.specs import prompt_for
+from tactbench.shapes import PRIOR_PROMPTS
 
 CODE_VERSION = "prior-1"
 
@@ -87,7 +87,7 @@ class PriorData:
                                  "with `tactbench prior render --out FILE`") from None
 
     def vocabulary(self) -> Vocabulary:
-        classes = [prompt_for(c) for c in self.categories]
+        classes = [PRIOR_PROMPTS[c] for c in self.categories]
         return Vocabulary.from_captions([*classes, *self.captions.reshape(-1)])
 
 
@@ -108,7 +108,7 @@ def draw_prompts(data: PriorData, cat: np.ndarray, shape: np.ndarray, rng: np.ra
         elif x < empty_rate + caption_rate:
             out.append(str(data.captions[c, s]))
         else:
-            out.append(prompt_for(data.categories[c]))
+            out.append(PRIOR_PROMPTS[data.categories[c]])
     return out
 
 
@@ -129,7 +129,7 @@ def validation_loss(model: PriorModel, data: PriorData, shapes: slice, prompt: s
     n = len(data.categories)
     names = {"class": cats, "wrong": (cats + 1) % n}
     prompts = ([""] * len(cats) if prompt == "empty"
-               else [prompt_for(data.categories[c]) for c in names[prompt]])
+               else [PRIOR_PROMPTS[data.categories[c]] for c in names[prompt]])
     cond = model.embed(prompts)
     g = torch.Generator().manual_seed(seed)
     total = 0.0
@@ -201,7 +201,7 @@ def train_prior(data: PriorData, cfg: PriorTrainConfig, out: str | os.PathLike,
             log["loss_curve_per_100_steps"].append(round(float(np.mean(acc)), 5))
             acc = []
         if progress is not None:
-            progress(step, float(loss))
+            progress(step, float(loss.detach()))
         if step % cfg.checkpoint_every == 0 or step == cfg.steps:
             log["seconds"] = time.perf_counter() - t0
             state = {"key": key, "model": model.state_dict(), "ema": ema.state_dict(),

@@ -20,6 +20,7 @@ from torch import Tensor, nn
 from torch.nn.utils.parametrizations import weight_norm
 
 from reconstruct.methods.touchsdf.config import DecoderConfig
+from tactbench.assets import assets_dir
 from tactbench.errors import TactbenchError
 
 
@@ -102,9 +103,7 @@ def torch_threads(n: int) -> Iterator[None]:
 
 def weights_dir() -> Path:
     """``$TACTBENCH_ASSETS/touchsdf`` or the repo's ``assets/touchsdf``."""
-    env = os.environ.get("TACTBENCH_ASSETS")
-    root = Path(env) if env else Path(__file__).resolve().parents[3] / "assets"
-    return root / "touchsdf"
+    return assets_dir() / "touchsdf"
 
 
 @dataclass(frozen=True, eq=False)
