@@ -9,6 +9,7 @@ from functools import cache
 import numpy as np
 import pytest
 import trimesh
+from shape_checks import assert_normalised_solid
 
 from tactbench.errors import TactbenchError
 from tactbench.shapes import CATEGORIES, PROMPTS, describe, make_shape, sample_params
@@ -52,18 +53,7 @@ def test_categories_and_prompts():
 @pytest.mark.parametrize("category", CATEGORIES)
 @pytest.mark.parametrize("seed", SEEDS)
 def test_mesh_invariants(category, seed):
-    m = shape(category, seed)
-    assert m.is_watertight
-    assert m.is_winding_consistent
-    assert m.volume > 0
-    assert len(m.split(only_watertight=False)) == 1
-    lo, hi = m.bounds
-    np.testing.assert_allclose((lo + hi) / 2, 0.0, atol=1e-6)
-    assert abs(np.linalg.norm(hi - lo) - 1.0) < 1e-6
-    assert 1000 <= len(m.faces) <= 50_000
-    assert m.area_faces.min() > 1e-12
-    assert m.nondegenerate_faces().all()
-    assert np.isfinite(m.vertices).all()
+    assert_normalised_solid(shape(category, seed), max_faces=50_000)
 
 
 @pytest.mark.parametrize("category", CATEGORIES)
