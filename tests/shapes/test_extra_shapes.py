@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from functools import cache
 
 import numpy as np
 import pytest
 import shapely
-import trimesh
-from shape_checks import assert_normalised_solid
+from shape_checks import assert_normalised_solid, first_hit_down, section, section_width, shape
 
 from tactbench.errors import TactbenchError
 from tactbench.shapes import (
@@ -41,36 +39,6 @@ STYLES = {
     "tin": set(containers.TIN_STYLES),
     "vase": set(hollowware.VASE_STYLES),
 }
-
-
-@cache
-def shape(category: str, seed: int) -> trimesh.Trimesh:
-    return make_shape(category, seed)
-
-
-def section(mesh: trimesh.Trimesh, axis: int, level: float):
-    normal = np.zeros(3)
-    normal[axis] = 1.0
-    origin = np.zeros(3)
-    origin[axis] = level
-    return mesh.section(plane_origin=origin, plane_normal=normal)
-
-
-def section_width(mesh: trimesh.Trimesh, axis: int, level: float, along: int = 0) -> float:
-    """Extent along axis ``along`` of the plane section ``x[axis] = level`` (0 if empty)."""
-    sec = section(mesh, axis, level)
-    if sec is None:
-        return 0.0
-    v = np.asarray(sec.vertices)[:, along]
-    return float(v.max() - v.min())
-
-
-def first_hit_down(mesh: trimesh.Trimesh, x: float, z: float) -> float:
-    """y of the first surface hit by a ray cast along -y from above the mesh at (x, z)."""
-    top = mesh.bounds[1, 1]
-    locs, _, _ = mesh.ray.intersects_location([[x, top + 0.1, z]], [[0.0, -1.0, 0.0]])
-    assert len(locs) > 0
-    return float(locs[:, 1].max())
 
 
 def test_category_lists_and_prompts():
