@@ -22,11 +22,8 @@ import argparse
 import dataclasses
 import os
 import statistics
-import string
 import sys
 import time
-
-import torch
 
 from reconstruct.methods.stage1 import Stage1Config, fit_stage1, torch_threads
 from reconstruct.methods.tactile_only import TactileOnlyConfig, TactileOnlyMethod
@@ -35,33 +32,12 @@ from tactbench.dataset import open_dataset
 
 
 def tiny_sd():
-    """Tiny random SD components (as the guidance tests build them)."""
-    from diffusers import AutoencoderKL, DDPMScheduler, UNet2DConditionModel
-    from transformers import CLIPTextConfig, CLIPTextModel, CLIPTokenizer
+    """Tiny random SD components at 32x32 (reconstruct.guidance.tiny_sd; timing only)."""
+    from reconstruct.guidance import GuidanceConfig, StableDiffusionGuidance
+    from reconstruct.guidance.tiny_sd import tiny_sd_components
 
-    from reconstruct.guidance import GuidanceConfig, SDComponents, StableDiffusionGuidance
-
-    vocab = [c + s for s in ("", "</w>") for c in string.ascii_lowercase]
-    vocab = {k: i for i, k in enumerate([*vocab, "<|startoftext|>", "<|endoftext|>"])}
-    torch.manual_seed(0)
-    unet = UNet2DConditionModel(
-        sample_size=32, in_channels=4, out_channels=4, block_out_channels=(8, 16),
-        layers_per_block=1, down_block_types=("DownBlock2D", "CrossAttnDownBlock2D"),
-        up_block_types=("CrossAttnUpBlock2D", "UpBlock2D"), cross_attention_dim=32,
-        norm_num_groups=4, attention_head_dim=4)
-    vae = AutoencoderKL(
-        in_channels=3, out_channels=3, down_block_types=("DownEncoderBlock2D",) * 2,
-        up_block_types=("UpDecoderBlock2D",) * 2, block_out_channels=(8, 16), latent_channels=4,
-        norm_num_groups=4, sample_size=64, layers_per_block=1)
-    text = CLIPTextModel(CLIPTextConfig(
-        vocab_size=len(vocab), hidden_size=32, intermediate_size=37, num_hidden_layers=2,
-        num_attention_heads=4, max_position_embeddings=16, bos_token_id=vocab["<|startoftext|>"],
-        eos_token_id=vocab["<|endoftext|>"], pad_token_id=vocab["<|endoftext|>"]))
-    tok = CLIPTokenizer(vocab=dict(vocab), merges=[], model_max_length=16)
-    sched = DDPMScheduler(num_train_timesteps=1000, beta_schedule="scaled_linear",
-                          beta_start=0.00085, beta_end=0.012)
-    parts = SDComponents(unet, vae, text, tok, sched)
-    return StableDiffusionGuidance(components=parts, config=GuidanceConfig.profile("cpu-fast"),
+    return StableDiffusionGuidance(components=tiny_sd_components(32),
+                                   config=GuidanceConfig.profile("cpu-fast"),
                                    resolution=32, device="cpu")
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import string
 import time
 from pathlib import Path
 
@@ -145,42 +144,15 @@ def test_the_harness_reports_a_method_that_cannot_run_once(tmp_path, capsys):
     assert "Traceback" not in err and not (tmp_path / "res" / "hull").exists()  # no job ran
 
 
-def _tiny_sd(seed: int = 0):
-    """Tiny random SD components (as tests/reconstruct/guidance/conftest.py), 16x16 images."""
+def test_touchanything_sds_gradient_reaches_the_field(obs):
     pytest.importorskip("diffusers")
     pytest.importorskip("transformers")
-    from diffusers import AutoencoderKL, DDPMScheduler, UNet2DConditionModel
-    from transformers import CLIPTextConfig, CLIPTextModel, CLIPTokenizer
-
-    from reconstruct.guidance import SDComponents
-
-    vocab = {c + s: 0 for s in ("", "</w>") for c in string.ascii_lowercase}
-    vocab = {k: i for i, k in enumerate([*vocab, "<|startoftext|>", "<|endoftext|>"])}
-    torch.manual_seed(seed)
-    unet = UNet2DConditionModel(
-        sample_size=8, in_channels=4, out_channels=4, block_out_channels=(8, 16),
-        layers_per_block=1, down_block_types=("DownBlock2D", "CrossAttnDownBlock2D"),
-        up_block_types=("CrossAttnUpBlock2D", "UpBlock2D"), cross_attention_dim=32,
-        norm_num_groups=4, attention_head_dim=4)
-    vae = AutoencoderKL(
-        in_channels=3, out_channels=3, down_block_types=("DownEncoderBlock2D",) * 2,
-        up_block_types=("UpDecoderBlock2D",) * 2, block_out_channels=(8, 16), latent_channels=4,
-        norm_num_groups=4, sample_size=16, layers_per_block=1)
-    text = CLIPTextModel(CLIPTextConfig(
-        vocab_size=len(vocab), hidden_size=32, intermediate_size=37, num_hidden_layers=2,
-        num_attention_heads=4, max_position_embeddings=16, bos_token_id=vocab["<|startoftext|>"],
-        eos_token_id=vocab["<|endoftext|>"], pad_token_id=vocab["<|endoftext|>"]))
-    tok = CLIPTokenizer(vocab=dict(vocab), merges=[], model_max_length=16)
-    sched = DDPMScheduler(num_train_timesteps=1000, beta_start=0.00085, beta_end=0.012,
-                          beta_schedule="scaled_linear")
-    return SDComponents(unet, vae, text, tok, sched)
-
-
-def test_touchanything_sds_gradient_reaches_the_field(obs):
     from reconstruct.guidance import GuidanceConfig, StableDiffusionGuidance
+    from reconstruct.guidance.tiny_sd import tiny_sd_components
 
-    sd = StableDiffusionGuidance(components=_tiny_sd(), config=GuidanceConfig.profile("cpu-fast"),
-                                 resolution=16, device="cpu")
+    sd = StableDiffusionGuidance(components=tiny_sd_components(16),
+                                 config=GuidanceConfig.profile("cpu-fast"), resolution=16,
+                                 device="cpu")
     stage1 = dataclasses.replace(SMALL, steps=4, warmup_steps=2, views=2, render_size=16,
                                  w_sds=1.0, sds_grad_ratio=0.3)
     cfg = TouchAnythingConfig(stage1=stage1, guidance="sd", sd_model="(injected)")
