@@ -78,7 +78,10 @@ class Stage1Config:
         normal weight, ramped linearly over normal_ramp_steps from step 0.
     views, render_size, guidance_every: guidance renders (views of render_size^2 every
         guidance_every steps); w_sds: SDS weight; sds_grad_ratio: cap on |grad SDS| /
-        |grad tactile| (0: no cap).
+        |grad tactile| (0: no cap); sds_lr_factor: 0 (the SDS gradient joins the tactile one
+        in the shared AdamW step) or > 0 (it gets its own AdamW state with learning rates
+        sds_lr_factor x the tactile ones: Adam normalises each parameter's gradient, so on
+        parameters only SDS reaches a norm cap alone does not bound the step; this does).
     init: "sphere" (the field's sphere bias) or "hull" (first fit the hull SDF for init_steps
         steps of init_points points); w_prior: weight of the hull prior during the fit, on
         prior_points points (uniform in the cube and within ~prior_noise of the hull), weighted
@@ -119,6 +122,7 @@ class Stage1Config:
     guidance_every: int = 1
     w_sds: float = 0.01
     sds_grad_ratio: float = 0.0
+    sds_lr_factor: float = 0.0
     init: str = "hull"
     init_steps: int = 200
     init_points: int = 4096
@@ -150,7 +154,8 @@ class Stage1Config:
             (self.init in INITS, f"init in {INITS}"),
             (self.views >= 1 and self.render_size >= 8 and self.guidance_every >= 1,
              "views >= 1, render_size >= 8, guidance_every >= 1"),
-            (self.sds_grad_ratio >= 0 and self.w_sds >= 0, "w_sds, sds_grad_ratio >= 0"),
+            (min(self.sds_grad_ratio, self.w_sds, self.sds_lr_factor) >= 0,
+             "w_sds, sds_grad_ratio, sds_lr_factor >= 0"),
             (0 < self.lr_decay <= 1, "lr_decay in (0, 1]"),
             (self.resolution >= 16 and self.threads >= 1, "resolution >= 16, threads >= 1"),
         ]
@@ -304,6 +309,10 @@ def fit_stage1(
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: config.lr_decay ** (s / max(config.steps - 1, 1)))
     params = [p for grp in groups for p in grp["params"]]
+    opt_sds = None
+    if config.sds_lr_factor > 0:
+        opt_sds = torch.optim.AdamW([dict(grp) for grp in groups], betas=config.betas,
+                                    eps=1e-15, weight_decay=0.0)
     use_guidance = guidance is not None and getattr(guidance, "name", "") != "none"
     neus = get_profile(config.render_profile)
     weights = {"sdf": config.w_sdf, "band": config.w_band, "free": config.w_free,
@@ -340,7 +349,13 @@ def fit_stage1(
             if config.sds_grad_ratio > 0 and n_sds > config.sds_grad_ratio * n_tac:
                 scale = config.sds_grad_ratio * n_tac / n_sds
             for p, a, b in zip(params, g_tac, g_sds, strict=True):
-                p.grad = a + scale * b
+                p.grad = a + scale * b if opt_sds is None else scale * b
+            if opt_sds is not None:  # the prior's own step, then the tactile one below
+                for grp_sds, grp in zip(opt_sds.param_groups, opt.param_groups, strict=True):
+                    grp_sds["lr"] = grp["lr"] * config.sds_lr_factor
+                opt_sds.step()
+                for p, a in zip(params, g_tac, strict=True):
+                    p.grad = a
             record = {"sds": float(out.loss.detach()), "grad_tactile": n_tac, "grad_sds": n_sds,
                       "sds_scale": scale, "t": out.t.tolist()}
         opt.step()

@@ -175,3 +175,32 @@ def test_touchanything_sds_gradient_reaches_the_field(obs):
     sd(img, "a ball", 0, g).loss.backward()
     assert float(field.encoding.table.grad.abs().sum()) > 0
     assert all(float(p.grad.abs().sum()) > 0 for p in field.mlp.parameters())
+
+
+class _AnyGradient:
+    """A guidance whose loss is the mean rendered normal map times a huge factor."""
+
+    name = "test"
+
+    def __call__(self, images, prompt, step, generator=None):
+        return type("Out", (), {"loss": images.mean() * 1e6, "t": torch.zeros(1)})()
+
+
+def test_separate_sds_optimiser_bounds_each_parameters_step(obs):
+    """With sds_lr_factor f the prior moves any parameter by at most f x its learning rate per
+    step (Adam's first step is lr x sign), however large its gradient; tactile steps unchanged."""
+    f = 0.05
+    cfg = dataclasses.replace(SMALL, steps=3, warmup_steps=2, views=1, render_size=8,
+                              w_sds=1.0, sds_lr_factor=f, lr_decay=1.0)
+    with torch_threads(1):
+        plain, _, _ = fit_stage1(obs, None, "a ball", cfg, seed=0)
+        guided, _, hist = fit_stage1(obs, _AnyGradient(), "a ball", cfg, seed=0)
+    lrs = {id(p): g["lr"] for g in guided.param_groups(cfg.lr_grid, cfg.lr_net)
+           for p in g["params"]}
+    moved = 0.0
+    for (name, a), b in zip(plain.named_parameters(), guided.parameters(), strict=True):
+        step = (a - b).abs().max().item()
+        assert step <= f * lrs[id(b)] * (1 + 1e-4) + 1e-7, name
+        moved = max(moved, step / (f * lrs[id(b)]))
+    assert moved > 0.5  # the prior did move something by about its bound
+    assert [h["step"] for h in hist if "sds" in h] == [2]
