@@ -15,6 +15,7 @@ from reconstruct.geometry.sdf_field import (
     SDF_PROFILES,
     SDFField,
     SDFFieldConfig,
+    SmoothedNormals,
     get_sdf_profile,
 )
 
@@ -25,6 +26,7 @@ __all__ = [
     "HashGridConfig",
     "SDFField",
     "SDFFieldConfig",
+    "SmoothedNormals",
     "SceneBound",
     "bound_from_points",
     "extract_mesh",

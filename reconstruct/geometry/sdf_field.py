@@ -172,17 +172,18 @@ class SDFField(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         return self.sdf(x)
 
-    def sdf_and_gradient(self, x: Tensor) -> tuple[Tensor, Tensor]:
+    def sdf_and_gradient(self, x: Tensor, eps: float | None = None) -> tuple[Tensor, Tensor]:
         """(N, 3) world metres -> (sdf (N,) metres, grad (N, 3) unnormalised, |grad| ~ 1).
 
-        Uses the configured normal mode; both outputs are differentiable w.r.t. the
-        parameters (autograd mode uses create_graph when grad mode is on).
+        Uses the configured normal mode, or finite differences with step ``eps`` (unit-cube
+        units) when given; both outputs are differentiable w.r.t. the parameters (autograd
+        mode uses create_graph when grad mode is on).
         """
         u = self.to_unit(self._check(x))
-        if self.config.normals == "autograd":
+        if eps is None and self.config.normals == "autograd":
             return self._autograd(u)
         n = u.shape[0]
-        eps = self.fd_eps
+        eps = self.fd_eps if eps is None else float(eps)
         if self.config.fd_points == 6:
             eye = torch.eye(3, dtype=u.dtype, device=u.device) * eps
             pts = torch.cat((u, (u[:, None, :] + eye).reshape(-1, 3),
@@ -210,9 +211,10 @@ class SDFField(nn.Module):
             f, grad = f.detach(), grad.detach()
         return f * self.radius, grad
 
-    def sdf_and_normal(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        """(N, 3) world metres -> (sdf (N,) metres, unit outward normal (N, 3))."""
-        s, g = self.sdf_and_gradient(x)
+    def sdf_and_normal(self, x: Tensor, eps: float | None = None) -> tuple[Tensor, Tensor]:
+        """(N, 3) world metres -> (sdf (N,) metres, unit outward normal (N, 3)); ``eps`` as in
+        :meth:`sdf_and_gradient`."""
+        s, g = self.sdf_and_gradient(x, eps)
         return s, F.normalize(g, dim=-1, eps=1e-12)
 
     def gradient(self, x: Tensor) -> Tensor:
@@ -229,3 +231,19 @@ class SDFField(nn.Module):
             {"params": [self.encoding.table], "lr": lr_grid, "name": "grid"},
             {"params": list(self.mlp.parameters()), "lr": lr_net, "name": "net"},
         ]
+
+
+@dataclass(frozen=True, eq=False)
+class SmoothedNormals:
+    """A view of the field ``base`` for the renderer whose normals are finite differences
+    over ``eps`` (unit-cube units, i.e. bound radii): normal maps whose pixels average about
+    ``2 eps`` of surface, as supersampled renders of a mesh do. No parameters of its own."""
+
+    base: SDFField
+    eps: float
+
+    def sdf(self, x: Tensor) -> Tensor:
+        return self.base.sdf(x)
+
+    def sdf_and_normal(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        return self.base.sdf_and_normal(x, self.eps)

@@ -35,7 +35,13 @@ import torch
 import trimesh
 
 from reconstruct import losses
-from reconstruct.geometry import SceneBound, SDFField, bound_from_points, extract_mesh
+from reconstruct.geometry import (
+    SceneBound,
+    SDFField,
+    SmoothedNormals,
+    bound_from_points,
+    extract_mesh,
+)
 from reconstruct.geometry import get_sdf_profile as _sdf_profile
 from reconstruct.guidance import Guidance
 from reconstruct.methods.base import ProgressCallback
@@ -44,10 +50,12 @@ from reconstruct.methods.stage1_data import TactileBatch, TactileData
 from reconstruct.observations import TactileObservations
 from reconstruct.render import (
     Rays,
+    SDFLike,
     get_profile,
     inv_s_from_variance,
     object_fov,
     orbit_cameras,
+    pixel_footprint,
     render_normal_maps,
     render_rays,
 )
@@ -81,7 +89,11 @@ class Stage1Config:
         |grad tactile| (0: no cap); sds_lr_factor: 0 (the SDS gradient joins the tactile one
         in the shared AdamW step) or > 0 (it gets its own AdamW state with learning rates
         sds_lr_factor x the tactile ones: Adam normalises each parameter's gradient, so on
-        parameters only SDS reaches a norm cap alone does not bound the step; this does).
+        parameters only SDS reaches a norm cap alone does not bound the step; this does);
+        guidance_normal_px: 0 (the field's own normals) or the finite-difference step of the
+        guidance renders' normals in pixels at the nearest camera (0.5: central differences
+        over one pixel, like the prior's 2x2-supersampled training renders; never finer than
+        the field's own step).
     init: "sphere" (the field's sphere bias) or "hull" (first fit the hull SDF for init_steps
         steps of init_points points); w_prior: weight of the hull prior during the fit, on
         prior_points points (uniform in the cube and within ~prior_noise of the hull), weighted
@@ -123,6 +135,7 @@ class Stage1Config:
     w_sds: float = 0.01
     sds_grad_ratio: float = 0.0
     sds_lr_factor: float = 0.0
+    guidance_normal_px: float = 0.0
     init: str = "hull"
     init_steps: int = 200
     init_points: int = 4096
@@ -154,8 +167,9 @@ class Stage1Config:
             (self.init in INITS, f"init in {INITS}"),
             (self.views >= 1 and self.render_size >= 8 and self.guidance_every >= 1,
              "views >= 1, render_size >= 8, guidance_every >= 1"),
-            (min(self.sds_grad_ratio, self.w_sds, self.sds_lr_factor) >= 0,
-             "w_sds, sds_grad_ratio, sds_lr_factor >= 0"),
+            (min(self.sds_grad_ratio, self.w_sds, self.sds_lr_factor,
+                 self.guidance_normal_px) >= 0,
+             "w_sds, sds_grad_ratio, sds_lr_factor, guidance_normal_px >= 0"),
             (0 < self.lr_decay <= 1, "lr_decay in (0, 1]"),
             (self.resolution >= 16 and self.threads >= 1, "resolution >= 16, threads >= 1"),
         ]
@@ -278,6 +292,14 @@ def _norm(gs: list[torch.Tensor]) -> float:
     return math.sqrt(sum(float((g * g).sum()) for g in gs))
 
 
+def _guidance_view(field: SDFField, fov_deg: float, config: Stage1Config) -> SDFLike:
+    """The field as the guidance renders see it (``guidance_normal_px``; Stage1Config)."""
+    if config.guidance_normal_px <= 0:
+        return field
+    px = pixel_footprint(fov_deg, config.render_size, distance=2.5)  # orbit_cameras' nearest
+    return SmoothedNormals(field, max(field.fd_eps, config.guidance_normal_px * px))
+
+
 def fit_stage1(
     obs: TactileObservations,
     guidance: Guidance | None,
@@ -337,9 +359,10 @@ def fit_stage1(
         if guided:
             g_tac = _grads(params)
             opt.zero_grad(set_to_none=True)
-            cams, k = orbit_cameras(bound, config.views, g, size=config.render_size,
-                                    fov_deg=object_fov(config.bound_margin))
-            images = render_normal_maps(field, cams, k, config.render_size,
+            fov = object_fov(config.bound_margin)
+            cams, k = orbit_cameras(bound, config.views, g, size=config.render_size, fov_deg=fov)
+            images = render_normal_maps(_guidance_view(field, fov, config), cams, k,
+                                        config.render_size,
                                         inv_s_from_variance(variance, r), neus, bound, g)
             out = guidance(images, prompt, step, g)  # type: ignore[misc]
             (config.w_sds * out.loss).backward()

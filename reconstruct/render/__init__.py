@@ -17,6 +17,7 @@ from reconstruct.render.rays import (
     orbit_cameras,
     orbit_poses,
     pinhole_rays,
+    pixel_footprint,
     ray_sphere_interval,
 )
 from reconstruct.render.views import (
@@ -40,6 +41,7 @@ __all__ = [
     "orbit_cameras",
     "orbit_poses",
     "pinhole_rays",
+    "pixel_footprint",
     "ray_sphere_interval",
     "render_depth_map",
     "render_normal_maps",

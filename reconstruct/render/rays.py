@@ -228,6 +228,12 @@ def object_fov(margin: float, distance: float = 2.5) -> float:
     return math.degrees(2.0 * math.asin(1.0 / (distance * margin)))
 
 
+def pixel_footprint(fov_deg: float, size: int, distance: float = 2.5) -> float:
+    """Side of one pixel of a ``size``-pixel image with field of view ``fov_deg`` on a plane
+    ``distance`` away (in the unit of ``distance``, e.g. bound radii)."""
+    return 2.0 * distance * math.tan(math.radians(fov_deg) / 2.0) / size
+
+
 def orbit_cameras(
     bound: BoundLike,
     n: int,

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from reconstruct.geometry import SceneBound, SDFField, SDFFieldConfig, get_sdf_profile
+from reconstruct.geometry import (
+    SceneBound,
+    SDFField,
+    SDFFieldConfig,
+    SmoothedNormals,
+    get_sdf_profile,
+)
 from reconstruct.geometry.hash_grid import HashGridConfig
 from tactbench.errors import TactbenchError
 
@@ -193,3 +199,20 @@ def test_float64_module_and_bad_inputs():
         SDFFieldConfig(normals="analytic")
     with pytest.raises(TactbenchError):
         get_sdf_profile("gpu-slow")
+
+
+def test_smoothed_normals_average_out_the_grids_fine_noise(fitted):
+    """Wide finite differences (``SmoothedNormals``, what the guidance renders use) see past the
+    hash grid's cell-scale ripples: on a sphere they are closer to the true normals than fine
+    ones, in both normal modes; the sdf is the field's own."""
+    field, _, _ = fitted
+    x = points(4000, 8)
+    x = x[target_sdf(x).abs() < 0.01]
+    true_n = torch.nn.functional.normalize(x - TARGET_C, dim=1)
+    fine = angles_deg(field.sdf_and_normal(x, 1e-4)[1], true_n).mean().item()
+    for base in (field, with_config(field, normals="autograd")):
+        view = SmoothedNormals(base, 0.1)
+        s, n = view.sdf_and_normal(x)
+        torch.testing.assert_close(s, field.sdf(x))
+        torch.testing.assert_close(n, base.sdf_and_normal(x, 0.1)[1])
+        assert angles_deg(n, true_n).mean().item() < 0.5 * fine

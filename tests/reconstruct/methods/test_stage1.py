@@ -204,3 +204,25 @@ def test_separate_sds_optimiser_bounds_each_parameters_step(obs):
         moved = max(moved, step / (f * lrs[id(b)]))
     assert moved > 0.5  # the prior did move something by about its bound
     assert [h["step"] for h in hist if "sds" in h] == [2]
+
+
+class _Recorder(_AnyGradient):
+    def __init__(self) -> None:
+        self.images: list[torch.Tensor] = []
+
+    def __call__(self, images, prompt, step, generator=None):
+        self.images.append(images.detach().clone())
+        return super().__call__(images, prompt, step, generator)
+
+
+def test_guidance_renders_use_pixel_wide_normals_never_finer_than_the_field(obs):
+    cfg = dataclasses.replace(SMALL, steps=2, warmup_steps=1, views=2, render_size=16,
+                              w_sds=1.0)
+    maps = {}
+    for px in (0.0, 1e-6, 2.0):
+        rec = _Recorder()
+        with torch_threads(1):
+            fit_stage1(obs, rec, "a ball", dataclasses.replace(cfg, guidance_normal_px=px), 0)
+        maps[px] = rec.images[0]
+    torch.testing.assert_close(maps[1e-6], maps[0.0])  # floored at the field's own step
+    assert (maps[2.0] - maps[0.0]).abs().max() > 1e-3
