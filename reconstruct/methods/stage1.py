@@ -33,30 +33,21 @@ from typing import Any
 
 import torch
 import trimesh
+from scipy.spatial import cKDTree
 
 from reconstruct import losses
-from reconstruct.geometry import (
-    SceneBound,
-    SDFField,
-    SmoothedNormals,
-    bound_from_points,
-    extract_mesh,
-)
+from reconstruct.geometry import SceneBound, SDFField, bound_from_points, extract_mesh
 from reconstruct.geometry import get_sdf_profile as _sdf_profile
 from reconstruct.guidance import Guidance
 from reconstruct.methods.base import ProgressCallback
 from reconstruct.methods.hull_prior import HullPrior
 from reconstruct.methods.stage1_data import TactileBatch, TactileData
+from reconstruct.methods.stage1_guidance import guidance_images
 from reconstruct.observations import TactileObservations
 from reconstruct.render import (
     Rays,
-    SDFLike,
     get_profile,
     inv_s_from_variance,
-    object_fov,
-    orbit_cameras,
-    pixel_footprint,
-    render_normal_maps,
     render_rays,
 )
 from tactbench.errors import TactbenchError
@@ -93,7 +84,9 @@ class Stage1Config:
         guidance_normal_px: 0 (the field's own normals) or the finite-difference step of the
         guidance renders' normals in pixels at the nearest camera (0.5: central differences
         over one pixel, like the prior's 2x2-supersampled training renders; never finer than
-        the field's own step).
+        the field's own step); sds_touch_mask: (near, far) metres, SDS reaches surface pixels
+        within near of a contact point with weight 0, rising to 1 at far ((0, 0): everywhere;
+        stage1_guidance.py).
     init: "sphere" (the field's sphere bias) or "hull" (first fit the hull SDF for init_steps
         steps of init_points points); w_prior: weight of the hull prior during the fit, on
         prior_points points (uniform in the cube and within ~prior_noise of the hull), weighted
@@ -136,6 +129,7 @@ class Stage1Config:
     sds_grad_ratio: float = 0.0
     sds_lr_factor: float = 0.0
     guidance_normal_px: float = 0.0
+    sds_touch_mask: tuple[float, float] = (0.0, 0.0)
     init: str = "hull"
     init_steps: int = 200
     init_points: int = 4096
@@ -170,6 +164,8 @@ class Stage1Config:
             (min(self.sds_grad_ratio, self.w_sds, self.sds_lr_factor,
                  self.guidance_normal_px) >= 0,
              "w_sds, sds_grad_ratio, sds_lr_factor, guidance_normal_px >= 0"),
+            (0 <= self.sds_touch_mask[0] <= self.sds_touch_mask[1],
+             "0 <= sds_touch_mask near <= far"),
             (0 < self.lr_decay <= 1, "lr_decay in (0, 1]"),
             (self.resolution >= 16 and self.threads >= 1, "resolution >= 16, threads >= 1"),
         ]
@@ -292,14 +288,6 @@ def _norm(gs: list[torch.Tensor]) -> float:
     return math.sqrt(sum(float((g * g).sum()) for g in gs))
 
 
-def _guidance_view(field: SDFField, fov_deg: float, config: Stage1Config) -> SDFLike:
-    """The field as the guidance renders see it (``guidance_normal_px``; Stage1Config)."""
-    if config.guidance_normal_px <= 0:
-        return field
-    px = pixel_footprint(fov_deg, config.render_size, distance=2.5)  # orbit_cameras' nearest
-    return SmoothedNormals(field, max(field.fd_eps, config.guidance_normal_px * px))
-
-
 def fit_stage1(
     obs: TactileObservations,
     guidance: Guidance | None,
@@ -336,6 +324,7 @@ def fit_stage1(
         opt_sds = torch.optim.AdamW([dict(grp) for grp in groups], betas=config.betas,
                                     eps=1e-15, weight_decay=0.0)
     use_guidance = guidance is not None and getattr(guidance, "name", "") != "none"
+    touches = cKDTree(obs.points) if use_guidance and config.sds_touch_mask[1] > 0 else None
     neus = get_profile(config.render_profile)
     weights = {"sdf": config.w_sdf, "band": config.w_band, "free": config.w_free,
                "eikonal": config.w_eikonal, "depth": config.w_depth, "prior": config.w_prior}
@@ -359,11 +348,8 @@ def fit_stage1(
         if guided:
             g_tac = _grads(params)
             opt.zero_grad(set_to_none=True)
-            fov = object_fov(config.bound_margin)
-            cams, k = orbit_cameras(bound, config.views, g, size=config.render_size, fov_deg=fov)
-            images = render_normal_maps(_guidance_view(field, fov, config), cams, k,
-                                        config.render_size,
-                                        inv_s_from_variance(variance, r), neus, bound, g)
+            images = guidance_images(field, bound, inv_s_from_variance(variance, r), neus,
+                                     config, g, touches)
             out = guidance(images, prompt, step, g)  # type: ignore[misc]
             (config.w_sds * out.loss).backward()
             g_sds = _grads(params)

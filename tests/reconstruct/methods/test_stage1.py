@@ -226,3 +226,44 @@ def test_guidance_renders_use_pixel_wide_normals_never_finer_than_the_field(obs)
         maps[px] = rec.images[0]
     torch.testing.assert_close(maps[1e-6], maps[0.0])  # floored at the field's own step
     assert (maps[2.0] - maps[0.0]).abs().max() > 1e-3
+
+
+def test_touch_weight_ramps_from_near_to_far():
+    from scipy.spatial import cKDTree
+
+    from reconstruct.methods.stage1_guidance import touch_weight
+
+    tree = cKDTree(np.zeros((1, 3)))
+    pts = np.array([[0.002, 0, 0], [0.01, 0, 0], [0.02, 0, 0], [0.0, 0, 0]])
+    w = touch_weight(pts, np.array([True, True, True, False]), tree, 0.005, 0.015)
+    np.testing.assert_allclose(w, [0.0, 0.5, 1.0, 1.0])  # background pixels keep weight 1
+
+
+def test_touch_mask_keeps_the_sds_gradient_off_the_touched_surface(obs):
+    """With a mask wider than the object, no gradient leaves the opaque (surface) pixels; the
+    image the prior sees is unchanged, and without the mask those pixels do carry gradient."""
+    from scipy.spatial import cKDTree
+
+    from reconstruct.methods.stage1_guidance import guidance_images
+    from reconstruct.render import object_fov, render_pinhole
+
+    field, bound = make_field(obs, SMALL, seed=0)
+    neus = get_profile(SMALL.render_profile)
+    inv_s = inv_s_from_variance(torch.tensor(neus.variance_init), bound.radius)
+    cfg = dataclasses.replace(SMALL, views=2, render_size=16)
+    cams, k = orbit_cameras(bound, 2, torch.Generator().manual_seed(3), size=16,
+                            fov_deg=object_fov(cfg.bound_margin))
+    with torch.no_grad():
+        opaque = render_pinhole(field, cams, k, 16, 16, inv_s, neus, bound)["opacity"] > 0.5
+    opaque = opaque[:, None].float()
+    grads = {}
+    for name, mask in (("plain", (0.0, 0.0)), ("masked", (1e3, 2e3))):
+        c = dataclasses.replace(cfg, sds_touch_mask=mask)
+        img = guidance_images(field, bound, inv_s, neus, c, torch.Generator().manual_seed(3),
+                              cKDTree(obs.points))
+        grads[name] = (img.detach(), torch.autograd.grad((img * opaque).sum(),
+                                                         field.encoding.table))
+    torch.testing.assert_close(grads["masked"][0], grads["plain"][0])
+    assert opaque.sum() > 20
+    assert float(grads["plain"][1][0].abs().sum()) > 0
+    assert float(grads["masked"][1][0].abs().sum()) == 0.0
