@@ -96,18 +96,17 @@ class GuidanceConfig:
         * ``paper-stage2``: the refinement stage, fixed t fraction in [0.02, 0.5].
         * ``cpu-fast``: what the CPU prototype with a small pixel-space prior found stable
           (PLATFORM.md): standard CFG 7.5, ``sds`` weighting, fixed t fraction [0.02, 0.5].
+        * ``prior-cpu-fast``: ``cpu-fast`` with standard CFG 1.5, for the embedded prior, whose
+          samples bloat at CFG >= 3 and whose SDS made bottles and mugs fatter at 7.5
+          (docs/prior.md).
         """
+        cpu_fast = cls(guidance_scale=7.5, cfg_form="standard", weighting="sds",
+                       min_step=(0.02, 0.02), max_step=(0.5, 0.5), anneal_steps=0)
         return {
             "paper": cls(),
             "paper-stage2": cls(min_step=(0.02, 0.02), max_step=(0.5, 0.5), anneal_steps=0),
-            "cpu-fast": cls(
-                guidance_scale=7.5,
-                cfg_form="standard",
-                weighting="sds",
-                min_step=(0.02, 0.02),
-                max_step=(0.5, 0.5),
-                anneal_steps=0,
-            ),
+            "cpu-fast": cpu_fast,
+            "prior-cpu-fast": dataclasses.replace(cpu_fast, guidance_scale=1.5),
         }
 
     @classmethod

@@ -46,8 +46,10 @@ class TouchAnythingConfig(MethodConfig):
     guidance: "prior", "sd" or "none" (module docstring); prior_weights: a ``prior.pt`` for
         "prior" (None: the shipped weights); sd_model: the diffusers folder for "sd";
         guidance_profile: :class:`GuidanceConfig` profile ("paper": CFG 35 threestudio
-        form, fantasia3d weighting, annealed t; "cpu-fast": CFG 7.5, fixed t in [0.02, 0.5]);
-        guidance_scale: None (the profile's) or a CFG scale replacing it.
+        form, fantasia3d weighting, annealed t; "cpu-fast": CFG 7.5, fixed t in [0.02, 0.5];
+        "prior-cpu-fast": the same with CFG 1.5) or None: the backend's own ("prior":
+        prior-cpu-fast, "sd" and "none": cpu-fast); guidance_scale: None (the profile's) or a
+        CFG scale replacing it.
     sd_resolution: side the normal maps are resized to before the VAE (paper 512).
     prompt: None (the object's own prompt, e.g. "a mug") or a text that replaces it ("" for the
         empty prompt; the prompt ablation: ``--set prompt="an airplane"``).
@@ -58,7 +60,7 @@ class TouchAnythingConfig(MethodConfig):
     guidance: str = "prior"
     prior_weights: str | None = None
     sd_model: str | None = None
-    guidance_profile: str = "cpu-fast"
+    guidance_profile: str | None = None
     guidance_scale: float | None = None
     sd_resolution: int = 512
     prompt: str | None = None
@@ -71,7 +73,14 @@ class TouchAnythingConfig(MethodConfig):
         if self.fallback not in FALLBACKS:
             raise TactbenchError(
                 f"unknown fallback {self.fallback!r}; use one of: {', '.join(FALLBACKS)}")
-        GuidanceConfig.profile(self.guidance_profile)  # raises naming the known profiles
+        GuidanceConfig.profile(self.resolved_guidance_profile)  # raises naming the known ones
+
+    @property
+    def resolved_guidance_profile(self) -> str:
+        """``guidance_profile``, or the backend's own when None (class docstring)."""
+        if self.guidance_profile is not None:
+            return self.guidance_profile
+        return "prior-cpu-fast" if self.guidance == "prior" else "cpu-fast"
 
     @classmethod
     def profiles(cls) -> dict[str, TouchAnythingConfig]:
@@ -122,11 +131,12 @@ class TouchAnythingMethod(BaseMethod):
         """The backend of ``config`` (built once per method instance and settings)."""
         if self._given is not None:
             return self._given
-        key = (config.guidance, config.prior_weights, config.sd_model, config.guidance_profile,
+        key = (config.guidance, config.prior_weights, config.sd_model,
+               config.resolved_guidance_profile,
                config.guidance_scale, config.sd_resolution)
         if key not in self._cache:
             self.check(config)
-            gcfg = GuidanceConfig.profile(config.guidance_profile)
+            gcfg = GuidanceConfig.profile(config.resolved_guidance_profile)
             if config.guidance_scale is not None:
                 gcfg = dataclasses.replace(gcfg, guidance_scale=float(config.guidance_scale))
             kwargs: dict = {"config": gcfg}

@@ -79,6 +79,16 @@ def test_profiles_are_documented_and_distinct():
     assert set(TactileOnlyConfig.profiles()) == set(TouchAnythingConfig.profiles()) == {
         "cpu-fast", "paper"}
     assert TouchAnythingConfig.profile("cpu-fast").stage1.sds_grad_ratio == 0.3
+    # each backend its own guidance profile unless one is named
+    from reconstruct.guidance import GuidanceConfig
+
+    ta = TouchAnythingConfig()
+    assert ta.resolved_guidance_profile == "prior-cpu-fast"
+    assert GuidanceConfig.profile(ta.resolved_guidance_profile).guidance_scale == 1.5
+    assert dataclasses.replace(ta, guidance="sd").resolved_guidance_profile == "cpu-fast"
+    assert TouchAnythingConfig.profile("paper").resolved_guidance_profile == "paper"
+    with pytest.raises(TactbenchError, match="unknown guidance profile"):
+        TouchAnythingConfig(guidance_profile="nope")
     with pytest.raises(TactbenchError, match="bad stage-1 config"):
         Stage1Config(normal_rays=10, rays=5)
 
