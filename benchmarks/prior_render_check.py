@@ -1,0 +1,92 @@
+"""Does the prior see in stage 1 what it was trained on? (PLATFORM.md's cheap check.)
+
+    python benchmarks/prior_render_check.py --data bench3.h5 --objects bowl-0001,mug-0001
+
+For each object: fit ``tactile-only`` (cpu-fast, seed 0) to its first 20 touches, draw 24 orbit
+views as the guidance does, and print the embedded prior's noise-prediction error (class
+prompt, fixed noise, t = 50 / 150 / 300 of 1000) on five renders of the same views:
+
+* ``stage1``: the stage-1 renderer on the fitted field, as SDS sees it by default;
+* ``stage1 px=P``: the same with ``guidance_normal_px = P`` (normals over ~P pixels);
+* ``fitted mesh ss2`` / ``ss1``: the field's marching-cubes mesh rendered like the prior's
+  training data (2x2 supersampled) and without supersampling;
+* ``ground truth ss2``: the object itself, like the training data.
+
+The gap between ``stage1`` and ``fitted mesh ss2`` is what the renderer adds (aliasing, the hash
+grid's cell-scale normal ripples); the gap between the fitted mesh and the ground truth is what
+SDS is there to remove (lumps, missing parts).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import torch
+
+from reconstruct.guidance.prior import load_prior
+from reconstruct.guidance.prior.data import render_normal_views
+from reconstruct.guidance.prior.diffusion import denoising_loss
+from reconstruct.methods.stage1 import extract_stage1, fit_stage1
+from reconstruct.methods.stage1_guidance import guidance_view
+from reconstruct.methods.tactile_only import TactileOnlyConfig, TactileOnlyMethod
+from reconstruct.render import get_profile, object_fov, orbit_cameras, render_normal_maps
+from tactbench.dataset import open_dataset
+
+TIMESTEPS = (50, 150, 300)
+
+
+def noise_error(model, images: torch.Tensor, prompt: str) -> list[float]:
+    """Noise MSE of ``model`` on (B, 3, H, W) [0, 1] images at each of TIMESTEPS."""
+    x0 = images.float() * 2 - 1
+    cond = model.embed([prompt] * len(x0))
+    g = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        return [float(denoising_loss(model, x0, cond, model.alphas_cumprod, g,
+                                     torch.full((len(x0),), t))) for t in TIMESTEPS]
+
+
+def object_renders(rec, sensor, px: float, views: int, size: int = 32
+                   ) -> dict[str, torch.Tensor]:
+    """The five renders of the module docstring, (views, 3, size, size) each."""
+    cfg = TactileOnlyConfig.profile("cpu-fast").stage1
+    obs = TactileOnlyMethod().observe(rec.touches, sensor, "oracle")
+    field, bound, hist = fit_stage1(obs, None, rec.prompt, cfg, 0)
+    fitted = extract_stage1(field, bound, cfg)
+    fov = object_fov(cfg.bound_margin)
+    cams, k = orbit_cameras(bound, views, torch.Generator().manual_seed(1), size=size,
+                            fov_deg=fov)
+    neus, inv_s = get_profile(cfg.render_profile), torch.tensor(hist[-1]["inv_s"])
+    out = {}
+    for name, p in (("stage1", 0.0), (f"stage1 px={px:g}", px)):
+        with torch.no_grad():
+            out[name] = render_normal_maps(guidance_view(field, fov, size, p), cams, k, size,
+                                           inv_s, neus, bound)
+    for name, m, ss in (("fitted mesh ss2", fitted, 2), ("fitted mesh ss1", fitted, 1),
+                        ("ground truth ss2", rec.mesh_world(), 2)):
+        imgs = render_normal_views(m, cams.numpy(), k.numpy(), size, ss)
+        out[name] = torch.from_numpy(imgs).permute(0, 3, 1, 2)
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--data", required=True)
+    p.add_argument("--objects", default="bowl-0001,mug-0001")
+    p.add_argument("--px", type=float, default=2.3)
+    p.add_argument("--views", type=int, default=24)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    model = load_prior()
+    print("| object | render | " + " | ".join(f"t={t}" for t in TIMESTEPS) + " |")
+    print("|---|---|" + "---|" * len(TIMESTEPS))
+    for obj in args.objects.split(","):
+        with open_dataset(args.data) as ds:
+            rec, sensor = ds.read(obj, 20), ds.sensor
+        for name, imgs in object_renders(rec, sensor, args.px, args.views).items():
+            errs = noise_error(model, imgs, rec.prompt)
+            print(f"| {obj} | {name} | " + " | ".join(f"{e:.4f}" for e in errs) + " |",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main()
