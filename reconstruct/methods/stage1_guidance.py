@@ -1,8 +1,8 @@
 """What stage 1 shows the guidance: orbit views of the field, normals and a touch mask.
 
-``guidance_images(field, bound, inv_s, config, generator, touches)`` draws ``config.views``
-orbit cameras and renders (B, 3, S, S) normal maps in [0, 1] for the prior. Two settings make
-those renders fit a small prior trained on clean meshes (docs/prior.md, "What SDS sees"):
+``guidance_images(field, bound, inv_s, neus, config, generator, touches)`` draws
+``config.views`` orbit cameras and renders (B, 3, S, S) normal maps in [0, 1] for the prior.
+Two optional settings (off by default; measured in docs/prior.md):
 
 * ``guidance_normal_px``: normals by finite differences over about a pixel
   (:class:`~reconstruct.geometry.SmoothedNormals`), as the prior's 2x2-supersampled training

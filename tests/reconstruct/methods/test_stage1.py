@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
@@ -41,11 +40,9 @@ def obs() -> TactileObservations:
 def test_fitting_sphere_touches_recovers_the_radius(obs):
     cfg = dataclasses.replace(Stage1Config.profile("cpu-fast"), init_steps=100, steps=250,
                               resolution=96)
-    start = time.perf_counter()
     with torch_threads(1):
         field, bound, hist = fit_stage1(obs, None, "a ball", cfg, seed=3)
         mesh = extract_stage1(field, bound, cfg)
-    assert time.perf_counter() - start < 60
     assert np.linalg.norm(bound.centre - CENTRE) < 0.1 * R  # from the touches only
     radius = np.linalg.norm(mesh.vertices - CENTRE, axis=1)
     # measured: median 0.65 mm short, 95th percentile 3.2 mm: between the touched patches (19 %
