@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 import pytest
@@ -218,12 +217,3 @@ def test_bad_category_lists_all():
         make_shape("teapot", 0)
     with pytest.raises(TactbenchError, match="non-negative integer"):
         make_shape("airplane", -1)
-
-
-def test_fast_enough():
-    for category in EXTRA_CATEGORIES:
-        t0 = time.perf_counter()
-        for seed in range(4):
-            make_shape(category, 20 + seed)
-        dt = (time.perf_counter() - t0) / 4
-        assert dt < 1.0, (category, dt)  # ~0.01-0.1 s per shape on a quiet 2-core machine

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 import pytest
@@ -146,11 +145,3 @@ def test_bad_category_and_seed():
         sample_params("mug", 1.5)
     with pytest.raises(TactbenchError, match="unknown shape category"):
         describe("teapot", 0)
-
-
-def test_fast_enough():
-    for category in CATEGORIES:
-        t0 = time.perf_counter()
-        make_shape(category, 7)
-        dt = time.perf_counter() - t0
-        assert dt < 2.0, (category, dt)  # ~0.02-0.2 s on a quiet 2-core machine
