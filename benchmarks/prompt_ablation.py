@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -32,18 +34,20 @@ def run_variant(args: argparse.Namespace, variant: str, objects: list[dict]) -> 
     touches = args.touches.split(",")
     base = ["eval", "--data", args.data, "--method", "touchanything", "--touches", touches[0],
             "--ablate", f"touches={args.touches}", "--profile", args.profile,
-            "--jobs", str(args.jobs), "--out", str(out), "--no-figure", "--quiet"]
-    if variant == "detailed":  # one caption per object
-        for obj in objects:
-            code = tactbench([*base, "--objects", obj["id"], "--set",
-                              f"prompt={describe(obj['category'], obj['seed'])}"])
-            if code:
-                raise SystemExit(code)
+            "--out", str(out), "--no-figure", "--quiet"]
+    if variant == "detailed":  # one caption, so one eval call, per object: --jobs of them at once
+        calls = [[*base, "--jobs", "1", "--objects", obj["id"], "--set",
+                  f"prompt={describe(obj['category'], obj['seed'])}"] for obj in objects]
+        spawn = multiprocessing.get_context("spawn")  # forking after torch's threads can hang
+        with ProcessPoolExecutor(max(1, args.jobs), mp_context=spawn) as pool:
+            codes = list(pool.map(tactbench, calls))
+        if any(codes):
+            raise SystemExit(max(codes))
         return
     ids = ",".join(o["id"] for o in objects)
     extra = {"incorrect": ["--set", f"prompt={INCORRECT}"], "empty": ["--set", "prompt="],
              "class": []}[variant]
-    code = tactbench([*base, "--objects", ids, *extra])
+    code = tactbench([*base, "--jobs", str(args.jobs), "--objects", ids, *extra])
     if code:
         raise SystemExit(code)
 
