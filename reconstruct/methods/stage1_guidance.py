@@ -81,4 +81,3 @@ def guidance_images(field: SDFField, bound: SceneBound, inv_s: Tensor, neus: Neu
     w = touch_weight(pts, opacity.numpy() > 0.5, touches, near, far)
     w = torch.as_tensor(w, dtype=images.dtype).reshape(len(cams), 1, s, s)
     return w * images + (1.0 - w) * images.detach()
-
