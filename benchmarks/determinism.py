@@ -1,0 +1,136 @@
+"""Cross-machine determinism: stage-by-stage digests of the ``ci`` set under CPU emulations.
+
+    python benchmarks/determinism.py [--touches 40] [--objects bottle-0000,mug-0000]
+
+Two x86-64 machines run different SIMD code paths of the same wheels: numpy's runtime dispatch
+(AVX-512 vs AVX2 transcendental and reduction loops), OpenBLAS's per-core kernels, OpenCV's
+dispatched filters and IPP. This script runs the simulation of each object in a fresh process
+under several such settings on this one machine (environment variables that make the
+libraries take another CPU's path) and prints, per stage, whether the arrays are bit-identical
+to the default run and the largest difference where they are not:
+
+    mesh      vertices and faces of the normalised mesh
+    cand      Poisson-disk candidate points
+    pose      world_T_sensor of the kept touches (metres)
+    height    orthographic indentation maps
+    depth     virtual-camera depth maps
+    normal    virtual-camera normal maps
+    gel       deformed gel height maps
+    rgb       tactile images (uint8)
+
+A stage that differs only where an earlier one does is inherited; the first differing stage is
+where the machines diverge.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+VARIANTS: dict[str, dict[str, str]] = {
+    "default": {},
+    "threads-1": {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"},
+    "avx2-cpu": {  # an AVX2 machine without AVX-512 (e.g. AMD Zen 2/3, Intel Haswell)
+        "NPY_DISABLE_CPU_FEATURES": "X86_V4",
+        "OPENBLAS_CORETYPE": "Haswell",
+        "OPENCV_CPU_DISABLE": "AVX512_SKX,AVX512_COMMON,AVX512_KNL,AVX512_KNM,AVX512_CNL,"
+                              "AVX512_CLX,AVX512_ICL",
+        "OPENCV_IPP": "avx2",
+    },
+    "sse-cpu": {  # an old machine: SSE4.2 paths only
+        "NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4",
+        "OPENBLAS_CORETYPE": "Nehalem",
+        "OPENCV_CPU_DISABLE": "AVX512_SKX,AVX512_COMMON,AVX2,FMA3,AVX,FP16,POPCNT",
+        "OPENCV_IPP": "sse42",
+    },
+    "zen": {"OPENBLAS_CORETYPE": "Zen", "NPY_DISABLE_CPU_FEATURES": "X86_V4",
+            "OPENCV_IPP": "disabled"},
+}
+STAGES = ("mesh", "cand", "pose", "height", "depth", "normal", "gel", "rgb")
+
+
+def _stage_arrays(object_id: str, touches: int) -> dict[str, np.ndarray]:
+    """Every stage's arrays of one object, computed in this process."""
+    from dataclasses import replace
+
+    from tactbench.contact import simulate_contacts
+    from tactbench.contact.sampling import poisson_disk_candidates
+    from tactbench.pipeline import GenerateConfig, object_seed, render_touches
+    from tactbench.sensor.calibration import load_calibration
+    from tactbench.sensor.presets import get_sensor
+    from tactbench.shapes import load_object_mesh, resolve_shapes
+
+    config = GenerateConfig()
+    config = replace(config, contact=replace(config.contact, touches=touches))
+    sensor = get_sensor(config.sensor)
+    calibration = load_calibration(config.calibration, sensor)
+    spec = next(s for s in resolve_shapes("ci") if s.object_id == object_id)
+    mesh, _ = load_object_mesh(spec)
+    world = mesh.copy()
+    world.apply_scale(config.scale)
+    seed = object_seed(config.seed, spec.object_id)
+    cand, _ = poisson_disk_candidates(world, config.contact.candidates, seed)
+    contacts = simulate_contacts(world, np.zeros(3), sensor, config.contact, seed=seed)
+    gel, rgb = render_touches(contacts.height, contacts.press_depth, sensor, config,
+                              calibration, seed)
+    return {"mesh": np.concatenate([mesh.vertices.ravel(), mesh.faces.ravel()]),
+            "cand": cand, "pose": contacts.pose, "height": contacts.height,
+            "depth": contacts.depth, "normal": contacts.normal, "gel": gel, "rgb": rgb}
+
+
+def _run_variant(name: str, objects: list[str], touches: int, out: Path) -> None:
+    env = {**os.environ, **VARIANTS[name]}
+    code = ("import sys, numpy as np; sys.path.insert(0, %r); import determinism as d; "
+            "np.savez(%r, **{f'{o}/{k}': v for o in %r for k, v in "
+            "d._stage_arrays(o, %d).items()})" % (str(Path(__file__).parent), str(out),
+                                                  objects, touches))
+    subprocess.run([sys.executable, "-c", code], env=env, check=True)
+
+
+def _compare(a: np.ndarray, b: np.ndarray) -> str:
+    if a.shape != b.shape:
+        return f"shape {a.shape}->{b.shape}"
+    if np.array_equal(a, b):
+        return "same"
+    diff = np.abs(a.astype(np.float64) - b.astype(np.float64))
+    return f"{diff.max():.1e} ({np.count_nonzero(diff)})"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--touches", type=int, default=40)
+    parser.add_argument("--objects", default="bottle-0000,bowl-0000,camera-0000,guitar-0000,"
+                                              "jar-0000,mug-0000")
+    parser.add_argument("--variants", default=",".join(VARIANTS))
+    args = parser.parse_args()
+    objects = args.objects.split(",")
+    names = args.variants.split(",")
+    with tempfile.TemporaryDirectory() as tmp:
+        files = {}
+        for name in names:
+            files[name] = Path(tmp) / f"{name}.npz"
+            _run_variant(name, objects, args.touches, files[name])
+        base = np.load(files[names[0]])
+        report = {}
+        for name in names[1:]:
+            other = np.load(files[name])
+            for o in objects:
+                report[f"{name} {o}"] = {s: _compare(base[f"{o}/{s}"], other[f"{o}/{s}"])
+                                         for s in STAGES}
+    width = max(len(k) for k in report) + 2
+    print(f"{'variant object':<{width}}" + "".join(f"{s:>18}" for s in STAGES))
+    for key, row in report.items():
+        print(f"{key:<{width}}" + "".join(f"{row[s]:>18}" for s in STAGES))
+    print(json.dumps({"identical": all(v == "same" for r in report.values()
+                                       for v in r.values())}))
+
+
+if __name__ == "__main__":
+    main()
