@@ -8,6 +8,7 @@ import numpy as np
 
 from tactbench.contact.config import ContactConfig
 from tactbench.contact.raycast import Scene
+from tactbench.vec import dot, norm, rotate
 from tactbench.sensor.presets import SensorSpec
 
 RADIAL, NORMAL = 0, 1
@@ -20,10 +21,10 @@ def frame_from_z(z: np.ndarray) -> np.ndarray:
     y = z cross x. Deterministic and continuous away from the switch.
     """
     z = np.asarray(z, dtype=np.float64)
-    z = z / np.linalg.norm(z)
+    z = z / norm(z)
     ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) <= abs(z[1]) else np.array([0.0, 1.0, 0.0])
-    x = ref - np.dot(ref, z) * z
-    x /= np.linalg.norm(x)
+    x = ref - dot(ref, z) * z
+    x /= norm(x)
     y = np.cross(z, x)
     return np.stack([x, y, z], axis=1)
 
@@ -31,7 +32,7 @@ def frame_from_z(z: np.ndarray) -> np.ndarray:
 def unit_rows(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     """Rows of ``v`` normalised; rows shorter than 1e-12 are replaced by ``fallback`` rows."""
     v = np.asarray(v, dtype=np.float64)
-    length = np.linalg.norm(v, axis=1, keepdims=True)
+    length = norm(v)[:, None]
     ok = length[:, 0] > 1e-12
     out = np.array(fallback, dtype=np.float64, copy=True)
     out[ok] = v[ok] / length[ok]
@@ -41,15 +42,15 @@ def unit_rows(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
 def _refine(normals: np.ndarray, mean: np.ndarray, cos_limit: float, iterations: int
             ) -> np.ndarray | None:
     for _ in range(iterations + 1):
-        length = np.linalg.norm(mean)
+        length = norm(mean)
         if length < 1e-9:
             return None
         mean = mean / length
-        keep = normals @ mean >= cos_limit
+        keep = dot(normals, mean) >= cos_limit
         if not keep.any():
             return None
         mean = normals[keep].mean(axis=0)
-    length = np.linalg.norm(mean)
+    length = norm(mean)
     return None if length < 1e-9 else mean / length
 
 
@@ -70,7 +71,7 @@ def robust_mean_normal(
     mean = _refine(normals, normals.mean(axis=0), cos_limit, iterations)
     if mean is None:
         sub = normals[:: max(1, len(normals) // 256)]
-        counts = (sub @ sub.T >= cos_limit).sum(axis=1)
+        counts = (dot(sub[:, None], sub[None]) >= cos_limit).sum(axis=1)
         mean = _refine(normals, sub[int(np.argmax(counts))], cos_limit, iterations)
     return mean
 
@@ -137,7 +138,7 @@ def choose_approaches(
         sl = slice(k * n, (k + 1) * n)
         t, surface = hits.t[sl], hits.surface[sl]
         hit_points = s - np.where(np.isfinite(t), t, 0.0)[:, None] * d
-        near = np.linalg.norm(hit_points - points, axis=1) <= config.approach_tolerance
+        near = norm(hit_points - points) <= config.approach_tolerance
         ok = surface & (near if strict else True)
         for i in np.flatnonzero(ok):
             if out[i] is None:
@@ -158,7 +159,7 @@ def perceive_normal(
     rows, cols = config.perceive_grid
     f = config.normal_fov_fraction
     offsets = grid_offsets(rows, cols, f * sensor.width, f * sensor.height)
-    origins = approach.start + offsets @ frame[:, :2].T
+    origins = approach.start + rotate(np.column_stack([offsets, np.zeros(len(offsets))]), frame)
     hits = scene.cast(origins, -approach.direction)
     if not hits.surface.any():
         return None

@@ -9,6 +9,7 @@ import numpy as np
 from tactbench.contact.config import ContactConfig
 from tactbench.contact.poses import grid_offsets
 from tactbench.contact.raycast import Scene
+from tactbench.vec import rotate, rotate_inverse, weighted_sum
 from tactbench.sensor.presets import SensorSpec
 
 
@@ -106,7 +107,7 @@ def press_touch(
     """
     z = rotation[:, 2]
     standoff = config.standoff
-    origins = rays.local @ rotation.T.astype(np.float32)
+    origins = rotate(rays.local, rotation)
     origins += hit.astype(np.float32)
     hits = scene.cast(origins, z)
     if hits.inside.mean() > config.max_inside_fraction:
@@ -122,10 +123,11 @@ def press_touch(
     if n_contact == 0 or n_contact < config.min_contact_fraction * mask.size:
         return "small_contact"
     w = np.where(mask, h, 0.0)
-    cx, cy = (rays.x @ w) / w.sum(), (rays.y @ w) / w.sum()
+    total = float(np.sum(w))
+    cx, cy = weighted_sum(rays.x, w) / total, weighted_sum(rays.y, w) / total
     d2 = np.where(mask, (rays.x - cx) ** 2 + (rays.y - cy) ** 2, np.inf)
     j = int(np.argmin(d2))
-    contact_point = hit + (rays.local[j].astype(np.float64) + [0.0, 0.0, hits.t[j]]) @ rotation.T
+    contact_point = hit + rotate(rays.local[j].astype(np.float64) + [0.0, 0.0, hits.t[j]], rotation)
     pose = np.eye(4)
     pose[:3, :3] = rotation
     pose[:3, 3] = hit + offset * z
@@ -158,7 +160,7 @@ def virtual_camera(
     """
     rotation = pose[:3, :3]
     camera = pose[:3, 3] - sensor.camera_offset * rotation[:, 2]
-    hits = scene.cast(camera, rays.cam_dirs @ rotation.T.astype(np.float32))
+    hits = scene.cast(camera, rotate(rays.cam_dirs, rotation))
     t = np.where(hits.surface, hits.t, np.inf)
     finite = np.isfinite(t)
     tt = np.where(finite, t, 0.0)
@@ -166,6 +168,6 @@ def virtual_camera(
     penetration = z_gel - (tt - sensor.camera_offset)
     contact = finite & (penetration > config.mask_threshold) & (penetration <= 2.0 * depth)
     depth_map = np.where(contact, tt, 0.0).astype(np.float32)
-    normal = np.where(contact[:, None], hits.normal @ rotation.astype(np.float32), 0.0)
+    normal = np.where(contact[:, None], rotate_inverse(hits.normal, rotation), 0.0)
     return (depth_map.reshape(sensor.rows, sensor.cols),
             normal.reshape(sensor.rows, sensor.cols, 3))

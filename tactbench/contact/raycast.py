@@ -8,6 +8,7 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
+from tactbench.vec import dot
 from tactbench.errors import TactbenchError
 
 
@@ -76,8 +77,7 @@ class Scene:
         hit = np.isfinite(t)
         if not hit.all():
             normal[~hit] = 0.0
-        dots = normal @ directions if directions.ndim == 1 else np.einsum(
-            "ij,ij->i", normal, directions)
+        dots = dot(normal, directions)
         back = dots > 0  # misses have zero normals, so they are never "back"
         if back.any():
             normal[back] *= -1.0

@@ -6,6 +6,7 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
+from tactbench.vec import norm
 from tactbench.errors import TactbenchError
 
 
@@ -58,7 +59,7 @@ def poisson_disk_candidates(
             f"Poisson-disk sampling returned {len(points)} of {n} points; the mesh may be "
             "degenerate: repair it (merge vertices, drop zero-area faces) or pick another file"
         )
-    lengths = np.linalg.norm(out_normals, axis=1, keepdims=True)
+    lengths = norm(out_normals)[:, None]
     out_normals = out_normals / np.where(lengths > 0, lengths, 1.0)
     return points, out_normals
 

@@ -182,6 +182,10 @@ class Dataset:
             )
         return self._file[OBJECTS_GROUP][object_id]
 
+    def stored_digest(self, object_id: str) -> str:
+        """The content digest stored at generation (``dataset.digest``); "" in older files."""
+        return str(_py(self._group(object_id).attrs.get("digest", "")))
+
     def n_touches(self, object_id: str) -> int:
         """Number of touches stored for ``object_id``."""
         return int(self._group(object_id).attrs["n_touches"])
@@ -241,6 +245,7 @@ class Dataset:
                     "mean_press_depth_mm": float(press.mean() * 1e3) if press.size else
                     float("nan"),
                     "n_warnings": len(from_json(_py(a["warnings"]))),
+                    "digest": str(_py(a.get("digest", ""))),
                 })
             except (KeyError, OSError, ValueError) as exc:
                 raise TactbenchError(

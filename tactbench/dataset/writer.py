@@ -32,6 +32,7 @@ from tactbench.dataset._fs import (
     try_lock,
     unlock,
 )
+from tactbench.dataset.digest import object_digest
 from tactbench.dataset.reader import check_format, open_h5, root_attrs
 from tactbench.dataset.records import ObjectRecord
 from tactbench.dataset.schema import (
@@ -84,6 +85,7 @@ def write_object_group(parent: h5py.Group, record: ObjectRecord) -> h5py.Group:
     g.attrs["scale"] = np.float64(record.scale)
     g.attrs["n_touches"] = np.int64(len(record.touches))
     g.attrs["warnings"] = json.dumps(list(record.warnings))
+    g.attrs["digest"] = object_digest(record)
     mesh = g.create_group(MESH_GROUP)
     _put(mesh, MESH_FIELDS[0], record.vertices)
     _put(mesh, MESH_FIELDS[1], record.faces)

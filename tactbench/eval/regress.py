@@ -6,13 +6,17 @@ Reference file (JSON, written only by ``tactbench regress --update`` from a real
      "tolerance": {"relative": 0.05, "absolute": 0.002},
      "rule": "<the rule below, in words>",
      "data_fingerprint": "<dataset settings hash>", "generated": "<time>", "versions": {...},
+     "digests": {"<object_id>": "<content digest of the touches evaluated>", ...},
      "entries": {"<method>": {"<object_id>": <reference value>, ...}, ...}}
 
 Tolerance rule (lower is better for EMD/Chamfer; F-score is mirrored): a result REGRESSED when
 ``new > ref + max(relative * |ref|, absolute)``; it is "improved" (passes, but says the reference
 could be updated) when ``new < ref - max(relative * |ref|, absolute)``. Any reference entry that
 has no result (MISSING) or whose object failed (FAILED), and any result without a reference entry
-(NEW), also fails the check. Exit status 1 on any failure, 0 otherwise.
+(NEW), also fails the check. A result computed on other data than the reference's (its content
+digest, ``tactbench.dataset.digest``, differs) is DIFFERENT-DATA: its own failure, since
+comparing numbers of other touches says nothing about the method. Exit status 1 on any
+failure, 0 otherwise.
 """
 
 from __future__ import annotations
@@ -32,7 +36,8 @@ REFERENCE_SCHEMA = 1
 DEFAULT_TOLERANCE = {"relative": 0.05, "absolute": 0.002}
 RULE = ("fail when new > ref + max(relative * |ref|, absolute) (mirrored for higher-is-better "
         "metrics), or when an object is missing, failed, or not in the reference")
-FAILING = ("REGRESSED", "MISSING", "FAILED", "NEW")
+DIFFERENT = "DIFFERENT-DATA"
+FAILING = ("REGRESSED", "MISSING", "FAILED", "NEW", DIFFERENT)
 
 
 @dataclass(frozen=True)
@@ -72,10 +77,19 @@ def load_reference(path: Path) -> dict[str, Any]:
         raise TactbenchError(f"reference {path} is not readable JSON ({exc}); restore it "
                              f"from git or regenerate it with --update") from None
     ok = (isinstance(ref, dict) and ref.get("schema") == REFERENCE_SCHEMA
-          and isinstance(ref.get("entries"), dict) and ref.get("metric") in METRICS)
+          and isinstance(ref.get("entries"), dict) and ref.get("metric") in METRICS
+          and all(isinstance(v, dict) for v in ref["entries"].values())
+          and isinstance(ref.get("digests", {}), dict))
     if not ok:
         raise TactbenchError(f"reference {path} is not a schema-{REFERENCE_SCHEMA} tactbench "
                              f"reference; restore it from git or regenerate it with --update")
+    for method, values in ref["entries"].items():
+        for oid, value in values.items():
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (number and math.isfinite(value)):
+                raise TactbenchError(
+                    f"reference {path}: entry {method}/{oid} is {json.dumps(value)}, not a finite "
+                    f"number; restore the file from git or regenerate it with --update")
     return ref
 
 
@@ -88,6 +102,7 @@ def compare(reference: dict[str, Any], results: dict[tuple[str, str], dict]) -> 
     metric = reference["metric"]
     lower = METRICS[metric].lower_is_better
     tol = {**DEFAULT_TOLERANCE, **reference.get("tolerance", {})}
+    digests = reference.get("digests", {})
     rows = []
     seen = set()
     for method in sorted(reference["entries"]):
@@ -99,6 +114,11 @@ def compare(reference: dict[str, Any], results: dict[tuple[str, str], dict]) -> 
                 rows.append(Comparison(method, oid, ref, None, "MISSING", "no result"))
                 continue
             value = (res.get("metrics") or {}).get(metric)
+            got = (res.get("data") or {}).get("digest")
+            if digests.get(oid) and got and got != digests[oid]:
+                rows.append(Comparison(method, oid, ref, value, DIFFERENT,
+                                       f"data digest {got}, reference {digests[oid]}"))
+                continue
             if res.get("status") != "ok" or value is None or not math.isfinite(value):
                 rows.append(Comparison(method, oid, ref, None, "FAILED",
                                        str(res.get("failure") or "no value")))
@@ -137,6 +157,11 @@ def format_comparison(rows: list[Comparison], metric: str) -> str:
     n_mis = sum(r.status in ("MISSING", "FAILED", "NEW") for r in rows)
     lines.append(f"regress: {len(rows) - n_bad} within tolerance, {n_reg} regressed, "
                  f"{n_mis} missing/failed/new")
+    different = sorted({r.object_id for r in rows if r.status == DIFFERENT})
+    if different:
+        lines.append(f"regress: different data for {', '.join(different)}: these results come "
+                     "from other touches than the reference's; generate the data with the "
+                     "versions in constraints.txt, or update the reference deliberately")
     return "\n".join(lines) + "\n"
 
 
@@ -151,16 +176,21 @@ def build_reference(results: dict[tuple[str, str], dict], metric: str, touches: 
         raise TactbenchError(f"cannot write a reference with failed objects ({', '.join(failed)});"
                              f" fix the method or the data, then rerun eval")
     entries: dict[str, dict[str, float]] = {}
+    digests: dict[str, str] = {}
     prints = set()
     for (m, o), r in sorted(results.items()):
         entries.setdefault(m, {})[o] = float(r["metrics"][metric])
         prints.add((r.get("data") or {}).get("fingerprint"))
+        digest = (r.get("data") or {}).get("digest")
+        if digest and digests.setdefault(o, digest) != digest:
+            raise TactbenchError(f"results of {o} come from different data (digests "
+                                 f"{digests[o]} and {digest}); rerun eval on one dataset")
     return {
         "schema": REFERENCE_SCHEMA, "metric": metric, "touches": touches, "profile": profile,
         "tolerance": dict(tolerance or DEFAULT_TOLERANCE), "rule": RULE,
         "data_fingerprint": sorted(p for p in prints if p)[0] if prints - {None} else None,
         "generated": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "versions": software_versions(),
-        "entries": entries,
+        "digests": digests, "entries": entries,
     }
 
 

@@ -32,6 +32,7 @@ import numpy as np
 import trimesh
 
 from tactbench.dataset import open_dataset
+from tactbench.dataset.digest import object_digest
 from tactbench.errors import TactbenchError
 from tactbench.eval import registry
 from tactbench.eval.metrics import MetricConfig, evaluate_mesh
@@ -94,8 +95,13 @@ def _jsonable(value: Any) -> Any:
     return json.loads(json.dumps(value, default=str))
 
 
-def job_key(job: Job, method_config: dict[str, Any], fingerprint: str) -> dict[str, Any]:
-    """Everything that determines a job's result; equal keys mean the result can be reused."""
+def job_key(job: Job, method_config: dict[str, Any], fingerprint: str, digest: str
+            ) -> dict[str, Any]:
+    """Everything that determines a job's result; equal keys mean the result can be reused.
+
+    ``fingerprint`` is the dataset's settings hash and ``digest`` the object's stored content
+    digest, so a regenerated file with other touches is evaluated again.
+    """
     return _jsonable({
         "schema": RESULT_SCHEMA,
         "object_id": job.object_id,
@@ -107,13 +113,15 @@ def job_key(job: Job, method_config: dict[str, Any], fingerprint: str) -> dict[s
         "perception": job.perception,
         "metric": job.metric.to_dict(),
         "data_fingerprint": fingerprint,
+        "data_digest": digest,
     })
 
 
 def software_versions(method_target: str | None = None) -> dict[str, str]:
     """Versions of Python and the libraries that affect results (not imported to find them)."""
     out = {"python": platform.python_version()}
-    for dist in ("tactbench", "numpy", "scipy", "trimesh", "open3d-cpu", "open3d", "torch"):
+    for dist in ("tactbench", "numpy", "scipy", "trimesh", "manifold3d", "open3d-cpu", "open3d",
+                 "opencv-python-headless", "scikit-image", "shapely", "numba", "torch"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
@@ -174,6 +182,7 @@ def run_job(job: Job) -> dict[str, Any]:
     cfg_dict = registry.config_dict(config)
     with open_dataset(job.data) as ds:
         fingerprint = dataset_fingerprint(ds.attrs)
+        stored_digest = ds.stored_digest(job.object_id)
         stored = ds.n_touches(job.object_id)
         k = stored if job.touches is None else min(job.touches, stored)
         record = ds.read(job.object_id, k)
@@ -214,7 +223,7 @@ def run_job(job: Job) -> dict[str, Any]:
             mesh_name = ppath.name
     result = {
         "schema": RESULT_SCHEMA,
-        "key": job_key(job, cfg_dict, fingerprint),
+        "key": job_key(job, cfg_dict, fingerprint, stored_digest),
         "object_id": record.object_id,
         "category": record.category,
         "prompt": record.prompt,
@@ -238,7 +247,8 @@ def run_job(job: Job) -> dict[str, Any]:
         "n_faces": int(len(mesh.faces)) if mesh_name else None,
         "notes": notes,
         "last_progress": last_progress[0] if last_progress else None,
-        "data": {"path": str(job.data), "fingerprint": fingerprint},
+        "data": {"path": str(job.data), "fingerprint": fingerprint,
+                 "digest": object_digest(record)},
         "versions": software_versions(registry.installed()[job.method].value),
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
@@ -312,6 +322,7 @@ def plan(data: str, methods: list[str], touches: list[int | None], profile: str,
         ids = list(ds.object_ids)
         fingerprint = dataset_fingerprint(ds.attrs)
         stored = {oid: ds.n_touches(oid) for oid in ids}
+        digests = {oid: ds.stored_digest(oid) for oid in ids}
         path = str(ds.path)
     if objects:
         missing = [o for o in objects if o not in stored]
@@ -340,7 +351,7 @@ def plan(data: str, methods: list[str], touches: list[int | None], profile: str,
                 job = Job(path, oid, name, profile, t, seed, perception, metric, str(out),
                           own[name])
                 all_jobs.append(job)
-                if not is_done(job, job_key(job, cfgs[name], fingerprint)):
+                if not is_done(job, job_key(job, cfgs[name], fingerprint, digests[oid])):
                     todo.append(job)
     short = sorted({t for t in touches if t is not None and any(s < t for s in stored.values())})
     info = {"fingerprint": fingerprint, "n_objects": len(ids), "short_touches": short,

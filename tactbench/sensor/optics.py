@@ -11,11 +11,14 @@ clipped to ``[0, bins - 1]``. The image is ``background + w[i, j] . [x^2, y^2, x
 plus Gaussian noise. Departures from Taxim (both switchable in :class:`OpticsConfig`): pixels
 with |grad| <= ``flat_slope`` keep the background (Taxim evaluates bin (0, (bins - 1) // 2)
 on flat gel), and first-bin changes fade linearly to 0 at zero slope (``ramp_first_bin``).
-Only the bounding box of the non-zero heights is processed.
+Only the bounding box of the non-zero heights is processed, by one compiled pass
+(``tactbench.sensor.lookup``) that finds the bins without ``arctan`` so that every CPU gives the
+same image.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -25,6 +28,7 @@ from scipy.special import ndtri
 from tactbench.errors import TactbenchError
 from tactbench.sensor.calibration import CalibrationTable
 from tactbench.sensor.deformation import nonzero_box
+from tactbench.sensor.lookup import add_lookup_change, bin_tables
 from tactbench.sensor.presets import SensorSpec
 
 # Mid-point quantiles of the standard normal for 16-bit uniform integers (read-only constant).
@@ -67,17 +71,6 @@ class OpticsConfig:
     shadow_max_px: int = 40
 
 
-def _interior_gradients(h_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Central differences (d/drow, d/dcol) of a (h, w) float32 array; border pixels copy
-    their inner neighbour's value (Taxim pads the interior result symmetrically by one)."""
-    gy = cv2.Sobel(h_px, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
-    gx = cv2.Sobel(h_px, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
-    for g in (gy, gx):
-        g[0, 1:-1], g[-1, 1:-1] = g[1, 1:-1], g[-2, 1:-1]
-        g[:, 0], g[:, -1] = g[:, 1], g[:, -2]
-    return gy, gx
-
-
 def angle_bins(mag: np.ndarray, direction: np.ndarray,
                bins: int) -> tuple[np.ndarray, np.ndarray]:
     """Taxim bin indices (i, j) of slope angles mag in [0, pi/2] and direction in [-pi, pi]."""
@@ -96,61 +89,15 @@ def _add_change(image: np.ndarray, h_px: np.ndarray, calib: CalibrationTable,
     r0, r1, c0, c1 = box
     if r1 - r0 < 3 or c1 - c0 < 3:
         raise TactbenchError("height map is smaller than 3x3 pixels; give a full sensor image")
-    # Crop edges that are not image edges lie 3 px from any height: gradients there are 0,
-    # so the edge copy of the crop matches that of the full image.
-    gy, gx = _interior_gradients(h_px[r0:r1, c0:c1])
-    tan = cv2.magnitude(gx, gy)  # |grad z| = tan(slope)
-    lit = tan > np.float32(flat_slope)
-    sub = nonzero_box(lit, 0)  # only the pixels that get a change, as a dense box
-    if sub is None:
-        return
-    s0, s1, t0, t1 = sub
-    lit, gy, gx, tan = (a[s0:s1, t0:t1] for a in (lit, gy, gx, tan))
-    r0, c0 = r0 + s0, c0 + t0
-    height, width = lit.shape
-    y = np.arange(r0, r0 + height, dtype=np.float32)[:, None]
-    x = np.arange(c0, c0 + width, dtype=np.float32)[None, :]
     bins = calib.bins
-    top = np.float32(bins - 1)
-    # Taxim: i = floor(mag / (0.5 pi / (bins - 1))), j = floor((dir + pi) / (2 pi / (bins - 1)))
-    step = np.float32(0.5 * np.pi / (bins - 1))
-    mag = np.arctan(tan, out=tan)
-    fi = mag / step
-    np.minimum(np.floor(fi, out=fi), top, out=fi)
-    fj = np.arctan2(gy, gx)
-    fj += np.float32(np.pi)
-    fj /= np.float32(2.0 * np.pi / (bins - 1))
-    np.minimum(np.floor(fj, out=fj), top, out=fj)
-    fi *= np.float32(bins)
-    fi += fj
-    idx = fi.astype(np.intp)  # exact: integers below 2^24
-    # Weight: 0 on flat pixels; first-bin changes fade linearly to 0 at zero slope.
-    if ramp_first_bin:
-        weight = np.multiply(mag, np.float32(2.0) / step, out=fj)
-        np.minimum(weight, np.float32(1.0), out=weight)
-        weight *= lit
-    else:
-        weight = lit.astype(np.float32)
-    out = image[r0:r0 + height, c0:c0 + width]
-    terms = calib.coeffs_by_term
-    w, acc, tmp = (np.empty((height, width), dtype=np.float32) for _ in range(3))
-
-    def term(row: int) -> np.ndarray:  # gather one coefficient per pixel into ``w``
-        return np.take(terms[row], idx, out=w, mode="clip")
-
-    for c in range(3):  # Horner form of w . [x^2, y^2, xy, x, y, 1], allocation-free
-        k = 6 * c
-        np.multiply(term(k), x, out=acc)
-        acc += np.multiply(term(k + 2), y, out=w)
-        acc += term(k + 3)
-        acc *= x
-        np.multiply(term(k + 1), y, out=tmp)
-        tmp += term(k + 4)
-        tmp *= y
-        acc += tmp
-        acc += term(k + 5)
-        acc *= weight
-        out[..., c] += acc
+    step = 0.5 * np.pi / (bins - 1)  # width of a slope bin, radians
+    t = bin_tables(bins)
+    add_lookup_change(
+        np.ascontiguousarray(h_px, dtype=np.float32), np.array(box, dtype=np.int64),
+        calib.coeffs.reshape(bins * bins, 3, 6), bins,
+        (t.mag_below, t.mag_edge, t.dir_below, t.dir_edge), np.float32(flat_slope),
+        np.float32(math.tan(step)), np.float32(2.0 / step if ramp_first_bin else 0.0), image,
+    )
 
 
 def intensity_change(gel_height: np.ndarray, calib: CalibrationTable, sensor: SensorSpec,

@@ -6,24 +6,31 @@ import numpy as np
 import trimesh
 
 from tactbench.errors import TactbenchError
+from tactbench.vec import norm, quantize
+
+VERTEX_STEP = 2.0**-26  # normalised units
 
 
 def normalize_mesh(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, np.ndarray, float]:
     """Centre a mesh at its bounding-box centre and scale its bounding-box diagonal to 1.
 
     Returns ``(normalised copy, centre (3,) in input units, diagonal in input units)`` so that
-    ``normalised.vertices == (mesh.vertices - centre) / diag``. The input is not modified.
+    ``normalised.vertices == (mesh.vertices - centre) / diag`` rounded to ``VERTEX_STEP``
+    (2^-26, 3 nm at a 20 cm diagonal): the procedural shapes use transcendental functions whose
+    last bits differ between CPUs, and the rounding makes the mesh, and all that is simulated
+    on it, the same on every machine. The input is not modified.
     """
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     if len(vertices) == 0:
         raise TactbenchError("cannot normalise an empty mesh; give a mesh with vertices and faces")
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     centre = 0.5 * (lo + hi)
-    diag = float(np.linalg.norm(hi - lo))
+    diag = float(norm(hi - lo))
     if not np.isfinite(diag) or diag <= 0.0:
         raise TactbenchError("cannot normalise a mesh whose bounding box has zero size")
     out = trimesh.Trimesh(
-        vertices=(vertices - centre) / diag, faces=np.asarray(mesh.faces).copy(), process=False
+        vertices=quantize((vertices - centre) / diag, VERTEX_STEP),
+        faces=np.asarray(mesh.faces).copy(), process=False,
     )
     return out, centre, diag
 

@@ -14,13 +14,14 @@ BASE = {("hull", "bottle-0000"): 0.0400, ("hull", "mug-0000"): 0.0600,
         ("poisson", "bottle-0000"): 0.0800, ("poisson", "mug-0000"): 0.1000}
 
 
-def write_results(root: Path, values: dict, status: dict | None = None, profile="cpu-fast"):
+def write_results(root: Path, values: dict, status: dict | None = None, profile="cpu-fast",
+                  digests: dict | None = None):
     for (method, oid), v in values.items():
         st = (status or {}).get((method, oid), "ok")
         res = {"method": method, "object_id": oid, "profile": profile, "touches": "20",
                "status": st, "failure": None if st == "ok" else "method raised ValueError: x",
                "metrics": None if st != "ok" else {"emd": v, "fscore": 0.5},
-               "data": {"fingerprint": "abc"}}
+               "data": {"fingerprint": "abc", "digest": (digests or {}).get(oid, f"d-{oid}")}}
         p = root / method / "t20" / f"{oid}.json"
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_text(json.dumps(res))
@@ -134,3 +135,41 @@ def test_the_committed_ci_reference_covers_the_ci_set():
     for method in ("hull", "poisson"):
         assert method in installed() and set(ref["entries"][method]) == ids
         assert all(0 < v < 1 for v in ref["entries"][method].values())
+
+
+def test_update_records_the_data_digests(reference: Path):
+    assert load_reference(reference)["digests"] == {"bottle-0000": "d-bottle-0000",
+                                                     "mug-0000": "d-mug-0000"}
+
+
+def test_other_data_is_its_own_failure(reference: Path, tmp_path: Path, capsys):
+    """Same numbers on other touches: not "ok", not "REGRESSED", but DIFFERENT-DATA by object."""
+    res = write_results(tmp_path / "r", BASE, digests={"mug-0000": "changed"})
+    assert run(reference, res) == 1
+    out = capsys.readouterr().out
+    rows = {(r.method, r.object_id): r.status
+            for r in compare(load_reference(reference), _load(tmp_path / "r"))}
+    assert rows[("hull", "mug-0000")] == rows[("poisson", "mug-0000")] == "DIFFERENT-DATA"
+    assert rows[("hull", "bottle-0000")] == "ok"
+    assert "REGRESSED" not in out
+    assert "different data for mug-0000" in out and "constraints.txt" in out
+
+
+def test_results_of_two_datasets_cannot_make_a_reference(tmp_path: Path, capsys):
+    res = write_results(tmp_path / "r", {("hull", "mug-0000"): 0.06})
+    write_results(tmp_path / "r", {("poisson", "mug-0000"): 0.1}, digests={"mug-0000": "other"})
+    code = main(["regress", "--reference", str(tmp_path / "x.json"), "--results", str(res),
+                 "--update"])
+    assert code == 2 and "come from different data" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("entry", ['"abc"', "null", "NaN", "true", "[0.1]"])
+def test_a_reference_entry_that_is_no_number_is_one_clear_error(reference: Path, tmp_path: Path,
+                                                                 capsys, entry: str):
+    text = reference.read_text().replace("0.04,", f"{entry},", 1)
+    assert text != reference.read_text()
+    bad = tmp_path / "bad.json"
+    bad.write_text(text)
+    assert run(bad, write_results(tmp_path / "r", BASE)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "hull/bottle-0000" in err and "not a finite number" in err

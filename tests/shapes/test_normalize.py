@@ -8,6 +8,7 @@ import trimesh
 
 from tactbench.errors import TactbenchError
 from tactbench.shapes import normalize_mesh, validate_mesh
+from tactbench.shapes.normalize import VERTEX_STEP
 
 
 def test_normalize_round_trip():
@@ -19,13 +20,25 @@ def test_normalize_round_trip():
     out, centre, diag = normalize_mesh(mesh)
     np.testing.assert_array_equal(mesh.vertices, before)  # input untouched
     lo, hi = out.bounds
-    np.testing.assert_allclose((lo + hi) / 2, 0.0, atol=1e-12)
-    assert abs(np.linalg.norm(hi - lo) - 1.0) < 1e-12
+    np.testing.assert_allclose((lo + hi) / 2, 0.0, atol=VERTEX_STEP)
+    assert abs(np.linalg.norm(hi - lo) - 1.0) < 2 * VERTEX_STEP
     np.testing.assert_allclose(centre, [10.0, -4.0, 2.5], atol=1e-9)
     assert abs(diag - np.linalg.norm(mesh.extents)) < 1e-12
-    np.testing.assert_allclose(out.vertices * diag + centre, before, atol=1e-12)
+    np.testing.assert_allclose(out.vertices * diag + centre, before, atol=VERTEX_STEP * diag)
+    assert np.array_equal(np.round(out.vertices / VERTEX_STEP) * VERTEX_STEP, out.vertices)
     pts = rng.normal(size=(5, 3))
     np.testing.assert_allclose(((pts - centre) / diag) * diag + centre, pts)
+
+
+def test_normalize_hides_last_bit_differences():
+    """Two CPUs' last-bit differences in a mesh give the same normalised vertices."""
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    other = mesh.copy()
+    other.vertices = np.nextafter(other.vertices, np.inf)  # one ulp up, as another CPU may give
+    a, _, _ = normalize_mesh(mesh)
+    b, _, _ = normalize_mesh(other)
+    assert not np.array_equal(mesh.vertices, other.vertices)
+    np.testing.assert_array_equal(a.vertices, b.vertices)
 
 
 def test_normalize_rejects_zero_size():

@@ -1,0 +1,119 @@
+"""Taxim's per-pixel lookup, compiled, with bins found without transcendental functions.
+
+Taxim bins a pixel by ``i = floor(arctan(|grad|) / d)`` and ``j = floor((atan2(gy, gx) + pi) /
+D)`` (``d = 0.5 pi / (bins - 1)``, ``D = 2 pi / (bins - 1)``). numpy's ``arctan`` and
+``arctan2`` take other code paths on other CPUs (AVX-512, AVX2), so a pixel near a bin edge
+lands in another bin on another machine. Here each angle is replaced by a monotone function of
+it that needs only ``+ - * /`` (exactly rounded everywhere):
+
+- slope: ``u = t / (1 + t)`` of ``t = |grad| = tan(slope)``, in [0, 1];
+- direction: the "diamond angle" ``p`` in [-2, 2] (``gy / (|gx| + |gy|)`` folded by quadrant),
+  -2 at -pi, 0 at 0, 1 at pi / 2, 2 at pi;
+
+and the bin is the number of bin edges, mapped the same way, at or below the value (floor
+semantics; edges on the axes and at 45 degrees are exact). A table of ``CELLS`` uniform cells
+over each coordinate gives the edges below a cell and the next edge, so the bin costs two
+gathers and a comparison. The kernel then evaluates ``w[i, j] . [x^2, y^2, xy, x, y, 1]`` in
+float32 with separate multiplies and adds (numba does not fuse them) in one pass per pixel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numba import njit
+
+CELLS = 4096
+
+
+@dataclass(frozen=True)
+class BinTables:
+    """Cell tables of one ``bins`` value (see the module docstring); read-only arrays."""
+
+    mag_below: np.ndarray  # (CELLS,) int32 edges strictly below the cell (with margin)
+    mag_edge: np.ndarray  # (CELLS,) float32 first edge at or above that, inf if none
+    dir_below: np.ndarray
+    dir_edge: np.ndarray
+
+
+def _quarter(frac: float) -> float:
+    """tan(a) / (1 + tan(a)) for a = frac x 90 degrees, exact at 0, 45 and 90 degrees."""
+    if frac in (0.0, 0.5, 1.0):
+        return frac
+    s, c = math.sin(frac * math.pi / 2.0), math.cos(frac * math.pi / 2.0)
+    return s / (s + c)
+
+
+def _cells(edges: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    # The margin (a hundredth of a cell) covers the float32 rounding of a value's cell index.
+    starts = lo + (hi - lo) * (np.arange(CELLS) - 0.01) / CELLS
+    below = np.searchsorted(edges, starts, side="left").astype(np.int32)
+    nxt = np.append(edges, np.inf).astype(np.float32)[below]
+    return below, nxt
+
+
+@lru_cache(maxsize=8)
+def bin_tables(bins: int) -> BinTables:
+    """The cell tables of a ``bins`` x ``bins`` lookup (pure function of ``bins``, cached)."""
+    n = bins - 1
+    mag = np.array([_quarter(k / n) for k in range(1, n + 1)])  # k / n of 90 degrees
+    direction = np.array([-2.0 + (4 * k) // n + _quarter(((4 * k) % n) / n)
+                          for k in range(1, n + 1)])  # -180 + k / n of 360 degrees
+    if np.any(np.diff(mag) * CELLS <= 2) or np.any(np.diff(direction) * CELLS / 4 <= 2):
+        raise ValueError(f"{bins} bins are too many for {CELLS} lookup cells")
+    tables = BinTables(*_cells(mag, 0.0, 1.0), *_cells(direction, -2.0, 2.0))
+    for array in vars(tables).values():
+        array.setflags(write=False)
+    return tables
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _bin(value, lo, scale, below, edge):  # pragma: no cover - compiled
+    cell = min(max(int((value - lo) * scale), 0), below.shape[0] - 1)
+    return below[cell] + (1 if value >= edge[cell] else 0)
+
+
+@njit(cache=True, nogil=True)
+def add_lookup_change(h_px, box, coeffs, bins, tables, flat_slope, ramp_tan, ramp_scale,
+                      image):  # pragma: no cover - compiled
+    """Add the lookup colour change of ``h_px`` (H, W) float32 pixel units to ``image``.
+
+    ``box`` = (r0, r1, c0, c1) bounds the pixels processed; gradients are central differences
+    with the centre clamped to the interior (border pixels copy their inner neighbour, as
+    Taxim pads). ``coeffs`` is (bins * bins, 3, 6) float32. Pixels with |grad| <= flat_slope
+    are left alone; with ``ramp_scale`` > 0 the change is scaled by
+    min(1, arctan(min(t, ramp_tan)) * ramp_scale) (arctan by its cubic Taylor term, exact to
+    1e-10 below ramp_tan), else by 1.
+    """
+    mag_below, mag_edge, dir_below, dir_edge = tables
+    n_cells = np.float32(mag_below.shape[0])
+    rows, cols = h_px.shape
+    half, one, two, third = np.float32(0.5), np.float32(1.0), np.float32(2.0), np.float32(1 / 3)
+    for r in range(box[0], box[1]):
+        rr = min(max(r, 1), rows - 2)
+        y = np.float32(r)
+        for c in range(box[2], box[3]):
+            cc = min(max(c, 1), cols - 2)
+            gy = (h_px[rr + 1, cc] - h_px[rr - 1, cc]) * half
+            gx = (h_px[rr, cc + 1] - h_px[rr, cc - 1]) * half
+            t = np.sqrt(gx * gx + gy * gy)
+            if not t > flat_slope:
+                continue
+            i = _bin(t / (one + t), np.float32(0.0), n_cells, mag_below, mag_edge)
+            q = gy / (abs(gx) + abs(gy))
+            p = q if gx >= 0 else np.float32(math.copysign(two, gy)) - q  # -0.0: -pi, as atan2
+            j = _bin(p, -two, n_cells / np.float32(4.0), dir_below, dir_edge)
+            k = min(i, bins - 1) * bins + min(j, bins - 1)
+            w = one
+            if ramp_scale > 0:
+                tc = min(t, ramp_tan)
+                w = min(one, (tc - tc * tc * tc * third) * ramp_scale)
+            x = np.float32(c)
+            for ch in range(3):
+                image[r, c, ch] += ((coeffs[k, ch, 0] * x + coeffs[k, ch, 2] * y
+                                     + coeffs[k, ch, 3]) * x
+                                    + (coeffs[k, ch, 1] * y + coeffs[k, ch, 4]) * y
+                                    + coeffs[k, ch, 5]) * w
