@@ -86,12 +86,10 @@ def _stage_arrays(object_id: str, touches: int) -> dict[str, np.ndarray]:
 
 
 def _run_variant(name: str, objects: list[str], touches: int, out: Path) -> None:
-    env = {**os.environ, **VARIANTS[name]}
-    code = ("import sys, numpy as np; sys.path.insert(0, %r); import determinism as d; "
-            "np.savez(%r, **{f'{o}/{k}': v for o in %r for k, v in "
-            "d._stage_arrays(o, %d).items()})" % (str(Path(__file__).parent), str(out),
-                                                  objects, touches))
-    subprocess.run([sys.executable, "-c", code], env=env, check=True)
+    """This script with ``--save`` in a fresh process under variant ``name``'s environment."""
+    cmd = [sys.executable, __file__, "--save", str(out), "--touches", str(touches),
+           "--objects", ",".join(objects)]
+    subprocess.run(cmd, env={**os.environ, **VARIANTS[name]}, check=True)
 
 
 def _compare(a: np.ndarray, b: np.ndarray) -> str:
@@ -109,8 +107,13 @@ def main() -> None:
     parser.add_argument("--objects", default="bottle-0000,bowl-0000,camera-0000,guitar-0000,"
                                               "jar-0000,mug-0000")
     parser.add_argument("--variants", default=",".join(VARIANTS))
+    parser.add_argument("--save", help="compute in this process and write the arrays here")
     args = parser.parse_args()
     objects = args.objects.split(",")
+    if args.save:
+        np.savez(args.save, **{f"{o}/{k}": v for o in objects
+                               for k, v in _stage_arrays(o, args.touches).items()})
+        return
     names = args.variants.split(",")
     with tempfile.TemporaryDirectory() as tmp:
         files = {}

@@ -8,8 +8,8 @@ import numpy as np
 
 from tactbench.contact.config import ContactConfig
 from tactbench.contact.raycast import Scene
-from tactbench.vec import dot, norm, rotate
 from tactbench.sensor.presets import SensorSpec
+from tactbench.vec import dot, norm, rotate
 
 RADIAL, NORMAL = 0, 1
 

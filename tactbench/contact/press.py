@@ -9,8 +9,8 @@ import numpy as np
 from tactbench.contact.config import ContactConfig
 from tactbench.contact.poses import grid_offsets
 from tactbench.contact.raycast import Scene
-from tactbench.vec import rotate, rotate_inverse, weighted_sum
 from tactbench.sensor.presets import SensorSpec
+from tactbench.vec import rotate, rotate_inverse, weighted_sum
 
 
 def dome_radius(sensor: SensorSpec, dome_height: float) -> float:

@@ -8,8 +8,8 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
-from tactbench.vec import dot
 from tactbench.errors import TactbenchError
+from tactbench.vec import dot
 
 
 @dataclass(frozen=True)

@@ -6,8 +6,8 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
-from tactbench.vec import norm
 from tactbench.errors import TactbenchError
+from tactbench.vec import norm
 
 
 def _o3d_seed(seed: int) -> int:
