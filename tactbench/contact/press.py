@@ -8,6 +8,7 @@ import numpy as np
 
 from tactbench.contact.config import ContactConfig
 from tactbench.contact.poses import grid_offsets
+from tactbench.contact.ray_grids import camera_grid, ortho_grid
 from tactbench.contact.raycast import Scene
 from tactbench.sensor.presets import SensorSpec
 from tactbench.vec import rotate, rotate_inverse, weighted_sum
@@ -36,24 +37,26 @@ class SensorRays:
     """Per-sensor ray layouts in the sensor frame, computed once per call.
 
     Attributes:
-        xy: (H*W, 2) pixel-centre (x, y) on the gel, row-major (pixel convention of the brief).
+        xs: (W,) float64 pixel-centre x of each column; ys: (H,) pixel-centre y of each row
+            (the pixel convention of the brief: x along columns, y along rows, centred on 0).
         gel: (H*W,) undeformed gel surface z at the pixel centres (zeros for a flat gel).
-        cam_dirs: (H*W, 3) virtual-camera ray directions with z = 1, through the pixel centres
-            (u, v) = (c + 0.5, r + 0.5) with cx = cols / 2, cy = rows / 2, so the ray of pixel
-            (r, c) crosses the gel plane exactly at that pixel's orthographic centre.
         dome_radius: cap radius, or None for a flat gel.
-        local: (H*W, 3) float32 pressing-ray origins (x, y, -standoff) relative to the first
-            contact, in the sensor frame.
-        x, y: (H*W,) float64 pixel-centre coordinates (the columns of ``xy``).
+        standoff: distance of the pressing plane behind the first contact, metres.
+        x, y: (H*W,) float64 pixel-centre coordinates, row-major.
+        buffer: (H*W, 6) float32 scratch space for one grid of rays.
+
+    The virtual camera's ray of pixel (r, c) has direction (x_c / f, y_r / f, 1): it crosses
+    the gel plane exactly at that pixel's orthographic centre.
     """
 
-    xy: np.ndarray
+    xs: np.ndarray
+    ys: np.ndarray
     gel: np.ndarray
-    cam_dirs: np.ndarray
     dome_radius: float | None
-    local: np.ndarray
+    standoff: float
     x: np.ndarray
     y: np.ndarray
+    buffer: np.ndarray
 
 
 def sensor_rays(sensor: SensorSpec, config: ContactConfig) -> SensorRays:
@@ -61,10 +64,9 @@ def sensor_rays(sensor: SensorSpec, config: ContactConfig) -> SensorRays:
     xy = grid_offsets(sensor.rows, sensor.cols, sensor.width, sensor.height)
     radius = dome_radius(sensor, config.dome_height) if config.dome else None
     gel = dome_profile(xy[:, 0], xy[:, 1], radius)
-    cam_dirs = np.column_stack([xy / sensor.camera_offset, np.ones(len(xy))])
-    local = np.column_stack([xy, np.full(len(xy), -config.standoff)]).astype(np.float32)
-    return SensorRays(xy=xy, gel=gel, cam_dirs=cam_dirs.astype(np.float32), dome_radius=radius,
-                      local=local, x=xy[:, 0].copy(), y=xy[:, 1].copy())
+    return SensorRays(xs=xy[:sensor.cols, 0].copy(), ys=xy[::sensor.cols, 1].copy(), gel=gel,
+                      dome_radius=radius, standoff=float(config.standoff), x=xy[:, 0].copy(),
+                      y=xy[:, 1].copy(), buffer=np.empty((len(xy), 6), dtype=np.float32))
 
 
 @dataclass(frozen=True)
@@ -107,9 +109,10 @@ def press_touch(
     """
     z = rotation[:, 2]
     standoff = config.standoff
-    origins = rotate(rays.local, rotation)
-    origins += hit.astype(np.float32)
-    hits = scene.cast(origins, z)
+    rows, cols = sensor.rows, sensor.cols
+    ortho_grid(rays.xs, rays.ys, -standoff, rotation, hit, np.array([0, rows, 0, cols]),
+               rays.buffer)
+    hits = scene.cast_rays(rays.buffer)
     if hits.inside.mean() > config.max_inside_fraction:
         return "collision"
     surface = hits.surface
@@ -127,7 +130,7 @@ def press_touch(
     cx, cy = weighted_sum(rays.x, w) / total, weighted_sum(rays.y, w) / total
     d2 = np.where(mask, (rays.x - cx) ** 2 + (rays.y - cy) ** 2, np.inf)
     j = int(np.argmin(d2))
-    contact_point = hit + rotate(rays.local[j].astype(np.float64) + [0.0, 0.0, hits.t[j]], rotation)
+    contact_point = hit + rotate(np.array([rays.x[j], rays.y[j], hits.t[j] - standoff]), rotation)
     pose = np.eye(4)
     pose[:3, :3] = rotation
     pose[:3, 3] = hit + offset * z
@@ -140,34 +143,76 @@ def press_touch(
     )
 
 
+def camera_box(mask: np.ndarray, depth: float, sensor: SensorSpec, config: ContactConfig
+               ) -> tuple[int, int, int, int] | None:
+    """Pixel box (r0, r1, c0, c1) that holds every virtual-camera contact pixel, or None.
+
+    A camera pixel in contact sees an object point X that penetrates the gel by at most
+    ``reach`` = 2 x depth (plus the dome height), so X lies at most ``reach`` in front of the
+    gel plane, where the orthographic ray at X's (x, y) is in contact too. The camera ray meets
+    X at (x, y) = pixel position x (1 - |z| / f): the pixel lies at most 1 / (1 - reach / f)
+    farther from the image centre than the orthographic contact. So the orthographic mask's box,
+    scaled away from the centre by that factor, plus 2 pixels, bounds the camera's contact.
+    """
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    if len(rows) == 0:
+        return None
+    reach = 2.0 * depth + (config.dome_height if config.dome else 0.0)
+    if reach >= 0.5 * sensor.camera_offset:
+        return 0, sensor.rows, 0, sensor.cols
+    factor = 1.0 / (1.0 - reach / sensor.camera_offset)
+    out = []
+    for lo, hi, size in ((rows[0], rows[-1] + 1, sensor.rows), (cols[0], cols[-1] + 1,
+                                                                 sensor.cols)):
+        a, b = lo - size / 2.0, hi - size / 2.0
+        out += [max(0, int(np.floor(size / 2.0 + min(a, a * factor))) - 2),
+                min(size, int(np.ceil(size / 2.0 + max(b, b * factor))) + 2)]
+    return out[0], out[1], out[2], out[3]
+
+
 def virtual_camera(
     scene: Scene,
     rays: SensorRays,
-    pose: np.ndarray,
-    depth: float,
+    press: Press,
     sensor: SensorSpec,
     config: ContactConfig,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Depth and normal maps of the pinhole camera ``camera_offset`` behind the gel.
 
     A pixel shows the first object hit along its perspective ray when that hit penetrates the
-    undeformed gel surface by more than ``mask_threshold`` and at most 2 x ``depth`` (deeper hits
-    would be inside the sensor body); other pixels are 0.
+    undeformed gel surface by more than ``mask_threshold`` and at most 2 x the press depth
+    (deeper hits would be inside the sensor body); other pixels are 0. Only the pixels of
+    :func:`camera_box` are cast; the others cannot be in contact.
 
     Returns:
         depth (H, W) float32 camera z-depth in metres (0 = no contact) and normal (H, W, 3)
         float32 outward unit surface normals in the sensor frame (zeros where depth is 0).
     """
-    rotation = pose[:3, :3]
-    camera = pose[:3, 3] - sensor.camera_offset * rotation[:, 2]
-    hits = scene.cast(camera, rotate(rays.cam_dirs, rotation))
+    depth_map = np.zeros((sensor.rows, sensor.cols), dtype=np.float32)
+    normal_map = np.zeros((sensor.rows, sensor.cols, 3), dtype=np.float32)
+    box = camera_box(press.mask, press.press_depth, sensor, config)
+    if box is None:
+        return depth_map, normal_map
+    r0, r1, c0, c1 = box
+    rotation = press.pose[:3, :3]
+    camera = press.pose[:3, 3] - sensor.camera_offset * rotation[:, 2]
+    n = (r1 - r0) * (c1 - c0)
+    camera_grid(rays.xs, rays.ys, sensor.camera_offset, rotation, camera, np.array(box),
+                rays.buffer[:n])
+    hits = scene.cast_rays(rays.buffer[:n])
     t = np.where(hits.surface, hits.t, np.inf)
     finite = np.isfinite(t)
     tt = np.where(finite, t, 0.0)
-    z_gel = dome_profile(rays.cam_dirs[:, 0] * tt, rays.cam_dirs[:, 1] * tt, rays.dome_radius)
-    penetration = z_gel - (tt - sensor.camera_offset)
-    contact = finite & (penetration > config.mask_threshold) & (penetration <= 2.0 * depth)
-    depth_map = np.where(contact, tt, 0.0).astype(np.float32)
-    normal = np.where(contact[:, None], rotate_inverse(hits.normal, rotation), 0.0)
-    return (depth_map.reshape(sensor.rows, sensor.cols),
-            normal.reshape(sensor.rows, sensor.cols, 3))
+    gx = np.broadcast_to(rays.xs[None, c0:c1], (r1 - r0, c1 - c0)).ravel()
+    gy = np.broadcast_to(rays.ys[r0:r1, None], (r1 - r0, c1 - c0)).ravel()
+    f = sensor.camera_offset
+    z_gel = dome_profile(gx / f * tt, gy / f * tt, rays.dome_radius)
+    penetration = z_gel - (tt - f)
+    contact = (finite & (penetration > config.mask_threshold)
+               & (penetration <= 2.0 * press.press_depth))
+    depth_map[r0:r1, c0:c1] = np.where(contact, tt, 0.0).reshape(r1 - r0, c1 - c0)
+    normal = np.zeros((n, 3), dtype=np.float32)
+    normal[contact] = rotate_inverse(hits.normal[contact], rotation)
+    normal_map[r0:r1, c0:c1] = normal.reshape(r1 - r0, c1 - c0, 3)
+    return depth_map, normal_map

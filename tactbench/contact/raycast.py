@@ -8,8 +8,8 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
+from tactbench.contact.ray_grids import classify_hits
 from tactbench.errors import TactbenchError
-from tactbench.vec import dot
 
 
 @dataclass(frozen=True)
@@ -71,16 +71,14 @@ class Scene:
         rays = np.empty((n, 6), dtype=np.float32)
         rays[:, :3] = origins
         rays[:, 3:] = directions
+        return self.cast_rays(rays)
+
+    def cast_rays(self, rays: np.ndarray) -> Hits:
+        """Cast (N, 6) float32 rays (origin, direction), as ``ray_grids`` builds them."""
         out = self._scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
-        t = out["t_hit"].numpy().astype(np.float64)
-        normal = out["primitive_normals"].numpy()
-        hit = np.isfinite(t)
-        if not hit.all():
-            normal[~hit] = 0.0
-        dots = dot(normal, directions)
-        back = dots > 0  # misses have zero normals, so they are never "back"
-        if back.any():
-            normal[back] *= -1.0
-        if self.closed:
-            return Hits(t=t, normal=normal, surface=hit & ~back, inside=back)
-        return Hits(t=t, normal=normal, surface=hit, inside=np.zeros_like(hit))
+        t = out["t_hit"].numpy()
+        normal = out["primitive_normals"].numpy()  # zeros on a miss
+        surface = np.empty(len(t), dtype=bool)
+        inside = np.empty(len(t), dtype=bool)
+        classify_hits(t, normal, rays, self.closed, surface, inside)
+        return Hits(t=t.astype(np.float64), normal=normal, surface=surface, inside=inside)

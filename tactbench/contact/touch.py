@@ -258,7 +258,7 @@ def _stack(
             p = press_touch(scene, rays, t.approach.hit, t.rotation, t.depth, sensor, config)
             if isinstance(p, str):  # cannot happen: pressing is deterministic
                 raise RuntimeError(f"re-pressing candidate {t.candidate} gave {p!r}")
-        depth, normal = virtual_camera(scene, rays, p.pose, p.press_depth, sensor, config)
+        depth, normal = virtual_camera(scene, rays, p, sensor, config)
         out["pose"][j] = p.pose
         out["height"][j] = p.height
         out["mask"][j] = p.mask
