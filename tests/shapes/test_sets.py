@@ -21,6 +21,7 @@ from tactbench.shapes import (
     resolve_shapes,
     train_seeds,
 )
+from tactbench.shapes.normalize import VERTEX_STEP
 
 SAFE = re.compile(r"[A-Za-z0-9_-]+")
 
@@ -114,8 +115,8 @@ def test_folder_with_obj_and_stl(tmp_path):
         mesh, warnings = load_object_mesh(spec)
         assert warnings == []
         lo, hi = mesh.bounds
-        np.testing.assert_allclose((lo + hi) / 2, 0.0, atol=1e-9)
-        assert abs(np.linalg.norm(hi - lo) - 1.0) < 1e-9
+        np.testing.assert_allclose((lo + hi) / 2, 0.0, atol=VERTEX_STEP)
+        assert abs(np.linalg.norm(hi - lo) - 1.0) < 4 * VERTEX_STEP
         np.testing.assert_allclose(mesh.extents, np.array([1, 2, 3]) / np.sqrt(14), atol=1e-6)
 
 
@@ -272,7 +273,7 @@ def test_load_open_mesh_warns(tmp_path):
     open_box.export(path)
     mesh, warnings = load_object_mesh(_file_spec(path))
     assert any("not watertight" in w for w in warnings)
-    assert abs(np.linalg.norm(mesh.extents) - 1.0) < 1e-9
+    assert abs(np.linalg.norm(mesh.extents) - 1.0) < 4 * VERTEX_STEP
 
 
 def test_load_glb_scene_is_concatenated(tmp_path):
