@@ -10,6 +10,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from reconstruct.methods.base import BaseMethod, MethodConfig, ProgressCallback
 from reconstruct.observations import TactileObservations
+from tactbench.errors import TactbenchError
 
 
 @dataclass(frozen=True)
@@ -21,6 +22,11 @@ class HullConfig(MethodConfig):
     """
 
     max_points: int = 200_000
+
+    def __post_init__(self) -> None:
+        if self.max_points < 4:
+            raise TactbenchError(f"hull setting max_points={self.max_points} is impossible: a "
+                                 "hull needs at least 4 points")
 
 
 class HullMethod(BaseMethod):

@@ -19,6 +19,7 @@ import trimesh
 from reconstruct.methods.base import BaseMethod, MethodConfig, ProgressCallback, add_note
 from reconstruct.methods.hull import convex_hull
 from reconstruct.observations import TactileObservations
+from tactbench.errors import TactbenchError
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,18 @@ class PoissonConfig(MethodConfig):
     min_faces: int = 100
     fallback: str = "hull"
     n_threads: int = 1
+
+    def __post_init__(self) -> None:
+        checks = {"max_points": self.max_points >= 1, "depth": 1 <= self.depth <= 12,
+                  "scale": self.scale >= 1.0, "density_quantile": 0 <= self.density_quantile < 1,
+                  "min_faces": self.min_faces >= 0, "fallback": self.fallback in ("hull", "fail"),
+                  "n_threads": self.n_threads >= 1}
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise TactbenchError(
+                f"poisson setting {bad[0]}={getattr(self, bad[0])!r} is impossible: max_points "
+                "and n_threads >= 1, depth 1-12, scale >= 1, density_quantile in [0, 1), "
+                "min_faces >= 0, fallback hull or fail")
 
     @classmethod
     def profiles(cls) -> dict[str, PoissonConfig]:

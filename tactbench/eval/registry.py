@@ -16,6 +16,7 @@ TactbenchError when the method cannot run at all with that config (e.g. a missin
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
@@ -148,8 +149,6 @@ def applicable_overrides(config: Any, overrides: tuple[tuple[str, str], ...]
                          ) -> tuple[tuple[str, str], ...]:
     """The overrides whose top-level key is a field of ``config`` (so that ``--set guidance=sd``
     reaches ``touchanything`` and leaves ``hull`` alone)."""
-    import dataclasses
-
     names = {f.name for f in dataclasses.fields(config)} if dataclasses.is_dataclass(config) \
         else set()
     return tuple((k, v) for k, v in overrides if k.split(".")[0] in names)
@@ -158,28 +157,109 @@ def applicable_overrides(config: Any, overrides: tuple[tuple[str, str], ...]
 def apply_overrides(config: Any, overrides: tuple[tuple[str, str], ...]) -> Any:
     """``config`` with ``--set`` overrides applied; keys may be dotted (``stage1.steps``).
 
-    Values are read as JSON when they parse (numbers, true/false, lists), else kept as strings.
+    Each value is read as JSON when it parses (numbers, true/false, null, lists), else kept as
+    text, then checked against the field's type: an unknown key or a value of the wrong type is
+    a TactbenchError naming the valid keys near it. Lists become tuples for tuple fields.
     """
-    import json
-
     for key, text in overrides:
         try:
             value = json.loads(text)
         except ValueError:
             value = text
-        config = _replace_path(config, key.split("."), value, key)
+        config = _replace_path(config, key.split("."), value, text, key)
     return config
 
 
-def _replace_path(obj: Any, path: list[str], value: Any, key: str) -> Any:
-    import dataclasses
+def setting_keys(config: Any, prefix: str = "") -> list[str]:
+    """Every dotted key ``--set`` accepts for ``config`` (nested dataclasses expanded)."""
+    out = []
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            out += setting_keys(value, f"{prefix}{f.name}.")
+        else:
+            out.append(prefix + f.name)
+    return out
 
-    names = {f.name for f in dataclasses.fields(obj)} if dataclasses.is_dataclass(obj) else set()
+
+def _replace_path(obj: Any, path: list[str], value: Any, text: str, key: str) -> Any:
+    import difflib
+
+    names = {f.name: f for f in dataclasses.fields(obj)} if dataclasses.is_dataclass(obj) \
+        else {}
     if path[0] not in names:
+        keys = setting_keys(obj) if names else []
+        near = difflib.get_close_matches(path[-1], [k.split(".")[-1] for k in keys], n=5)
+        hint = [k for k in keys if k.split(".")[-1] in near] or keys[:12]
         raise TactbenchError(
-            f"--set {key}: {type(obj).__name__} has no field {path[0]!r}; fields are "
-            f"{', '.join(sorted(names)) or 'none'}"
+            f"--set {key}: {type(obj).__name__} has no setting {path[0]!r}; valid keys near it: "
+            f"{', '.join(hint) or 'none'}"
         )
+    current = getattr(obj, path[0])
     if len(path) > 1:
-        value = _replace_path(getattr(obj, path[0]), path[1:], value, key)
-    return dataclasses.replace(obj, **{path[0]: value})
+        value = _replace_path(current, path[1:], value, text, key)
+    elif dataclasses.is_dataclass(current):
+        raise TactbenchError(f"--set {key}: {path[0]!r} is a group of settings; set one of "
+                             f"{', '.join(f'{key}.{k}' for k in setting_keys(current)[:8])}")
+    else:
+        value = _coerce(value, text, _field_type(type(obj), path[0]), key)
+    try:
+        return dataclasses.replace(obj, **{path[0]: value})
+    except TactbenchError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise TactbenchError(f"--set {key}={text}: {exc}") from None
+
+
+def _field_type(cls: type, name: str) -> Any:
+    import typing
+
+    try:
+        return typing.get_type_hints(cls)[name]
+    except Exception:  # unresolvable annotation: accept the JSON value as it is
+        return Any
+
+
+def _coerce(value: Any, text: str, hint: Any, key: str) -> Any:
+    """``value`` checked against (and converted to) the type ``hint``; TactbenchError if not."""
+    import types
+    import typing
+
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        for option in (a for a in args if a is not type(None)):
+            try:
+                return _coerce(value, text, option, key)
+            except TactbenchError:
+                pass
+    elif hint is bool and isinstance(value, bool):
+        return value
+    elif hint is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    elif hint is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    elif hint is str:
+        return text  # the text as given: --set prompt=123 is the prompt "123"
+    elif origin is tuple and isinstance(value, list):
+        items = args[:1] * len(value) if len(args) == 2 and args[1] is Ellipsis else args
+        if len(items) == len(value):
+            return tuple(_coerce(v, json.dumps(v) if not isinstance(v, str) else v, t, key)
+                         for v, t in zip(value, items, strict=True))
+    raise TactbenchError(f"--set {key}={text}: expected {_type_name(hint)}, got {text!r}")
+
+
+def _type_name(hint: Any) -> str:
+    import typing
+
+    names = {bool: "true or false", int: "a whole number", float: "a number", str: "text"}
+    if hint in names:
+        return names[hint]
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    if typing.get_origin(hint) is tuple:
+        return f"a list like [{', '.join(_type_name(a) for a in args if a is not Ellipsis)}]"
+    none = " or null" if type(None) in typing.get_args(hint) else ""
+    return " or ".join(_type_name(a) for a in args) + none if args else str(hint)

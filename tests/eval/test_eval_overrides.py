@@ -26,11 +26,75 @@ def test_overrides_parse_json_and_dotted_paths():
     assert Outer() == Outer(guidance="prior")  # the original is untouched
 
 
-def test_unknown_field_names_the_fields():
-    with pytest.raises(TactbenchError, match="no field 'steps'.*guidance, inner, weight"):
+def test_unknown_key_names_the_valid_keys_near_it():
+    with pytest.raises(TactbenchError, match="no setting 'steps'; valid keys near it: inner.steps"):
         apply_overrides(Outer(), (("steps", "3"),))
-    with pytest.raises(TactbenchError, match="no field 'depth'"):
+    with pytest.raises(TactbenchError, match="no setting 'depth'"):
         apply_overrides(Outer(), (("inner.depth", "3"),))
+    with pytest.raises(TactbenchError, match="'inner' is a group of settings; set one of "
+                                             "inner.steps"):
+        apply_overrides(Outer(), (("inner", "3"),))
+
+
+@dataclass(frozen=True)
+class Typed:
+    steps: int = 10
+    lr: float = 1e-3
+    on: bool = False
+    name: str = "x"
+    views: tuple[int, ...] = (1, 2)
+    pair: tuple[float, float] | None = None
+
+
+@pytest.mark.parametrize("key,text,match", [
+    ("steps", "abc", "expected a whole number, got 'abc'"),
+    ("steps", "1.5", "expected a whole number"),
+    ("steps", "true", "expected a whole number"),
+    ("lr", "fast", "expected a number"),
+    ("on", "1", "expected true or false"),
+    ("views", "3", "expected a list like"),
+    ("views", "[1, \"a\"]", "expected a whole number, got 'a'"),
+    ("pair", "[1, 2, 3]", "expected a list like .* or null"),
+])
+def test_a_value_of_the_wrong_type_is_one_clear_error(key, text, match):
+    with pytest.raises(TactbenchError, match=match):
+        apply_overrides(Typed(), ((key, text),))
+
+
+def test_values_are_converted_to_the_fields_types():
+    cfg = apply_overrides(Typed(), (("lr", "1"), ("name", "123"), ("views", "[3, 4, 5]"),
+                                    ("pair", "[0.5, 2]"), ("on", "true")))
+    assert cfg == Typed(lr=1.0, name="123", views=(3, 4, 5), pair=(0.5, 2.0), on=True)
+    assert isinstance(cfg.lr, float) and isinstance(cfg.views, tuple)
+    assert apply_overrides(Typed(pair=(1.0, 1.0)), (("pair", "null"),)).pair is None
+
+
+def test_every_method_config_field_has_a_checkable_type():
+    """Each installed method's settings can be type-checked (no unresolvable annotations)."""
+    import dataclasses
+
+    from tactbench.eval import registry
+
+    for name in registry.installed():
+        config = registry.resolve_config(name, registry.load_method(name), "cpu-fast")
+        for key in registry.setting_keys(config):
+            *parents, leaf = key.split(".")
+            obj = config
+            for p in parents:
+                obj = getattr(obj, p)
+            assert registry._field_type(type(obj), leaf) is not registry.Any, (name, key)
+            assert dataclasses.is_dataclass(obj)
+
+
+@pytest.mark.parametrize("key,text", [("max_points", "abc"), ("max_points", "-5"),
+                                      ("max_points", "0")])
+def test_poisson_and_hull_refuse_impossible_point_counts(key, text):
+    from tactbench.eval import registry
+
+    for name in ("hull", "poisson"):
+        base = registry.resolve_config(name, registry.load_method(name), "cpu-fast")
+        with pytest.raises(TactbenchError, match="max_points"):
+            apply_overrides(base, ((key, text),))
 
 
 def test_overrides_reach_only_the_methods_that_have_the_field():
