@@ -66,7 +66,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     with open_dataset(args.file) as ds:
         table = pd.DataFrame(ds.summary())
         attrs = ds.attrs
-    sensor = attrs.get("sensor", {})
+        sensor = ds.sensor
     print(f"{args.file}: {len(table)} objects, sensor {sensor.get('name')} "
           f"{sensor.get('rows')}x{sensor.get('cols')}, schema v{attrs.get('schema_version')}")
     if len(table):

@@ -143,6 +143,11 @@ class Dataset:
             raise TactbenchError(f"{path} has no '{OBJECTS_GROUP}' group (damaged); {READ_FIX}")
         self.attrs: dict[str, Any] = root_attrs(file)
         self.object_ids: list[str] = list(file[OBJECTS_GROUP].keys())
+        sensor = self.attrs.get("sensor")
+        if sensor is not None and not isinstance(sensor, dict):
+            file.close()
+            raise TactbenchError(f"{path}: the root attribute 'sensor' is not a sensor "
+                                 f"description (damaged); {READ_FIX}")
 
     @property
     def sensor(self) -> dict[str, Any]:
@@ -181,6 +186,31 @@ class Dataset:
                 f"object {object_id!r} is not in {self.path}; {hint} (see `tactbench info`)"
             )
         return self._file[OBJECTS_GROUP][object_id]
+
+    def check(self, object_id: str) -> None:
+        """Raise TactbenchError if the object is damaged in ways a method could not notice.
+
+        Checks that every touch array holds ``n_touches`` rows and that the mesh vertices and
+        the touch poses are finite (a NaN pose or vertex would give a silently wrong score).
+        """
+        g = self._group(object_id)
+        problem = None
+        try:
+            k = int(g.attrs["n_touches"])
+            lengths = {s.name: g[TOUCHES_GROUP][s.name].shape[0] for s in TOUCH_FIELDS}
+            short = [n for n, v in lengths.items() if v != k]
+            if short:
+                problem = (f"n_touches says {k} but {short[0]} holds {lengths[short[0]]} "
+                           "touches")
+            elif not np.isfinite(g[MESH_GROUP]["vertices"][()]).all():
+                problem = "its mesh vertices hold NaN or infinite values"
+            elif not np.isfinite(g[TOUCHES_GROUP]["pose"][()]).all():
+                problem = "a touch pose holds NaN or infinite values"
+        except (KeyError, OSError, ValueError) as exc:
+            problem = _short(exc)
+        if problem:
+            raise TactbenchError(f"cannot read object {object_id!r} from {self.path} (damaged: "
+                                 f"{problem}); regenerate it with `tactbench generate`")
 
     def stored_digest(self, object_id: str) -> str:
         """The content digest stored at generation (``dataset.digest``); "" in older files."""
@@ -222,6 +252,7 @@ class Dataset:
         """
         rows = []
         for oid in self.object_ids:
+            self.check(oid)
             g = self._group(oid)
             a = g.attrs
             try:

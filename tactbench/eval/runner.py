@@ -321,6 +321,9 @@ def plan(data: str, methods: list[str], touches: list[int | None], profile: str,
     with open_dataset(data) as ds:
         ids = list(ds.object_ids)
         fingerprint = dataset_fingerprint(ds.attrs)
+        for oid in objects or ids:
+            if oid in ds:
+                ds.check(oid)
         stored = {oid: ds.n_touches(oid) for oid in ids}
         digests = {oid: ds.stored_digest(oid) for oid in ids}
         path = str(ds.path)

@@ -16,6 +16,7 @@ from tactbench.shapes.specs import ObjectSpec, ShapeWarning, dedupe_ids, prompt_
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb")
 MANIFEST_SUFFIXES = (".csv", ".json")
+MANIFEST_COLUMNS = ("path", "category", "prompt", "object_id", "id")
 SHAPENET_SYNSETS: dict[str, str] = {
     "02876657": "bottle",
     "02880940": "bowl",
@@ -105,17 +106,24 @@ def _read_manifest_rows(manifest: Path) -> list[dict]:
         raise TactbenchError(f"cannot read manifest {manifest}: {exc}") from None
     if manifest.suffix.lower() == ".csv":
         reader = csv.DictReader(text.splitlines())
+        try:
+            rows = [
+                {(k or "").strip().lower(): (v or "").strip() for k, v in row.items()}
+                for row in reader
+                if any((v or "").strip() for v in row.values())
+            ]
+        except csv.Error as exc:  # a NUL byte, a field over the csv module's size limit
+            raise TactbenchError(f"manifest {manifest} line {reader.line_num}: {exc}; fix that "
+                                 "line (prompts are short text without control characters)"
+                                 ) from None
         fields = [f.strip().lower() for f in (reader.fieldnames or [])]
         if "path" not in fields:
             raise TactbenchError(
                 f"manifest {manifest} has no 'path' column; give a header line such as "
                 "'path,category,prompt'"
             )
-        return [
-            {(k or "").strip().lower(): (v or "").strip() for k, v in row.items()}
-            for row in reader
-            if any((v or "").strip() for v in row.values())
-        ]
+        _check_columns(manifest, fields)
+        return rows
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -127,9 +135,21 @@ def _read_manifest_rows(manifest: Path) -> list[dict]:
             f"manifest {manifest} must hold a list of objects like "
             '[{"path": "a.obj", "category": "mug"}] (or {"objects": [...]})'
         )
-    return [
+    rows = [
         {str(k).lower(): ("" if v is None else str(v)).strip() for k, v in r.items()} for r in data
     ]
+    _check_columns(manifest, sorted({k for r in rows for k in r}))
+    return rows
+
+
+def _check_columns(manifest: Path, fields: list[str]) -> None:
+    """An unknown column is a typo (``catgory``) that would silently drop a setting."""
+    unknown = [f for f in fields if f not in MANIFEST_COLUMNS]
+    if unknown:
+        raise TactbenchError(
+            f"manifest {manifest} has unknown column {unknown[0]!r}; the columns are "
+            f"{', '.join(MANIFEST_COLUMNS)}"
+        )
 
 
 def specs_from_manifest(manifest: Path) -> list[ObjectSpec]:

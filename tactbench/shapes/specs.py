@@ -6,6 +6,7 @@ import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+from tactbench.errors import TactbenchError
 from tactbench.shapes.procedural import PROMPTS
 
 PROCEDURAL = "procedural"
@@ -13,6 +14,10 @@ PROCEDURAL = "procedural"
 
 class ShapeWarning(UserWarning):
     """A non-fatal problem found while collecting objects (e.g. a skipped ShapeNet synset)."""
+
+
+MAX_ID_CHARS = 200
+MAX_PROMPT_CHARS = 2000
 
 
 @dataclass(frozen=True)
@@ -30,6 +35,17 @@ class ObjectSpec:
     source: str
     seed: int | None
     path: str | None
+
+    def __post_init__(self) -> None:
+        if not 1 <= len(self.object_id) <= MAX_ID_CHARS:
+            raise TactbenchError(
+                f"object id {self.object_id[:40]!r}... has {len(self.object_id)} characters; "
+                f"give ids of 1-{MAX_ID_CHARS} characters (they become file and group names)")
+        if len(self.prompt) > MAX_PROMPT_CHARS or any(ord(ch) < 32 for ch in self.prompt):
+            raise TactbenchError(
+                f"object {self.object_id}: the prompt must be one line of at most "
+                f"{MAX_PROMPT_CHARS} characters without control characters (it has "
+                f"{len(self.prompt)}); shorten it or remove the control characters")
 
 
 def procedural_spec(category: str, seed: int) -> ObjectSpec:
