@@ -10,6 +10,7 @@ from tactbench import __version__
 from tactbench.cli_prior import add_prior_commands
 from tactbench.errors import TactbenchError
 from tactbench.eval.commands import add_commands as add_eval_commands
+from tactbench.outputs import image_path, writable_folder
 from tactbench.units import parse_length, parse_length_range
 
 
@@ -45,7 +46,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     config = replace(base, contact=contact, optics=replace(OpticsConfig(), shadows=args.shadows))
     specs = resolve_shapes(args.shapes, args.per_category)
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    writable_folder(out.parent, "--out")
     results = generate(specs, config, out, jobs=args.jobs, show_progress=not args.quiet)
     failed = [r for r in results if "error" in r]
     for r in results:
@@ -78,10 +79,12 @@ def _cmd_show(args: argparse.Namespace) -> int:
     from tactbench.dataset import open_dataset
     from tactbench.show import touch_figure
 
+    if args.touches < 1:
+        raise TactbenchError(f"--touches {args.touches}: show at least 1 touch")
     with open_dataset(args.file) as ds:
-        object_id = args.object or ds.object_ids[0]
+        object_id = args.object or (ds.object_ids or [""])[0]
+        out = image_path(Path(args.out or f"{object_id}.png"), "--out")
         record = ds.read(object_id)
-    out = Path(args.out or f"{object_id}.png")
     touch_figure(record, out, n_touches=args.touches)
     print(f"wrote {out}")
     return 0
@@ -115,7 +118,7 @@ def _cmd_import_record(args: argparse.Namespace) -> int:
     from tactbench.dataset.ta_record import import_record
 
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    writable_folder(out.parent, "--out")
     rec = import_record(args.dir, out, object_id=args.object, category=args.category,
                         prompt=args.prompt, scale=args.scale, json_name=args.json,
                         sensor=args.sensor)

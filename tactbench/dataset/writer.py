@@ -10,8 +10,10 @@ only ever holds a complete, merged file. Worker processes write parts with :func
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import re
 import secrets
 import shutil
 from pathlib import Path
@@ -110,13 +112,24 @@ def write_part(partial_dir: str | os.PathLike, record: ObjectRecord) -> Path:
         raise ValueError(f"write_part needs an ObjectRecord, got {type(record).__name__}")
     final = part_path(pdir, record.object_id)
     tmp = pdir / f".{record.object_id}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+    # Built in memory, written by Python: a full disk is an OSError here, never a crash inside
+    # the HDF5 library.
+    image = io.BytesIO()
+    with h5py.File(image, "w") as f:
+        f.attrs[ATTR_FORMAT] = PART_FORMAT_NAME
+        f.attrs[ATTR_SCHEMA_VERSION] = np.int64(SCHEMA_VERSION)
+        write_object_group(f.create_group(OBJECTS_GROUP), record)
     try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs[ATTR_FORMAT] = PART_FORMAT_NAME
-            f.attrs[ATTR_SCHEMA_VERSION] = np.int64(SCHEMA_VERSION)
-            write_object_group(f.create_group(OBJECTS_GROUP), record)
+        with open(tmp, "wb") as fh:
+            fh.write(image.getbuffer())
         fsync_file(tmp)
         os.replace(tmp, final)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise TactbenchError(
+            f"cannot write object {record.object_id} to {pdir} ({exc.strerror or exc}); free "
+            "disk space and rerun the same command: the objects done so far are kept"
+        ) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -335,6 +348,14 @@ class DatasetWriter:
                             src.copy(src[OBJECTS_GROUP][oid], objs, name=oid)
                     else:
                         old.copy(old[OBJECTS_GROUP][oid], objs, name=oid)
+        except (OSError, RuntimeError) as exc:  # h5py reports a failed copy as RuntimeError
+            tmp.unlink(missing_ok=True)
+            reason = getattr(exc, "strerror", None) or _first_line(exc)
+            raise TactbenchError(
+                f"cannot write {self.path} ({reason}); free disk space "
+                f"and rerun the same command: the {len(parts)} objects done are kept in "
+                f"{self.partial_dir}"
+            ) from None
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
@@ -344,3 +365,9 @@ class DatasetWriter:
         fsync_file(tmp)
         os.replace(tmp, self.path)
         fsync_dir(self.path.parent)
+
+
+def _first_line(exc: BaseException) -> str:
+    """The OS's message inside an HDF5 error (``error message = '...'``), else its first line."""
+    found = re.search(r"error message = '([^']+)'", str(exc))
+    return found.group(1) if found else (str(exc).strip().splitlines() or [""])[0][:200]

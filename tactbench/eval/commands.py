@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from tactbench.errors import TactbenchError
+from tactbench.outputs import remove_stale_temporaries, writable_folder
 
 METRIC_CHOICES = ("emd", "chamfer_l2", "chamfer_l1", "fscore")
 
@@ -112,7 +113,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if t not in touches:
             touches.append(t)
     metric = MetricConfig(n_points=args.points, fscore_tau=args.tau)
-    out = Path(args.out)
+    out = writable_folder(Path(args.out), "--out")
+    remove_stale_temporaries(out)
     all_jobs, todo, info = runner.plan(args.data, methods, touches, args.profile, args.seed,
                                        str(out), metric, args.perception, _names(args.objects),
                                        _overrides(args.set, args.guidance, args.sd_model))

@@ -133,13 +133,19 @@ def software_versions(method_target: str | None = None) -> dict[str, str]:
 
 def atomic_write(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise TactbenchError(f"cannot write {path} ({exc.strerror or exc}); free disk space or "
+                             "choose a writable folder, then rerun: finished results are kept"
+                             ) from None
 
 
 def read_result(path: Path) -> dict[str, Any] | None:

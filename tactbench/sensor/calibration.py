@@ -236,4 +236,11 @@ def load_calibration(path_or_default: str | Path, sensor: SensorSpec, *,
             f"calibration file {path} has keys {sorted(keys)}; expected "
             f"{sorted(_OWN_KEYS)} (tactbench) or {sorted(_TAXIM_KEYS)} (Taxim)"
         )
+    if _OWN_KEYS <= keys and table.rows * sensor.cols != table.cols * sensor.rows:
+        raise TactbenchError(
+            f"calibration {path} is for {table.rows}x{table.cols} images (sensor "
+            f"{table.sensor or 'unknown'}) but {sensor.name} has {sensor.rows}x{sensor.cols}: its "
+            f"lookup would be stretched; pass the calibration of {sensor.name} or --sensor "
+            f"{table.sensor or 'NAME'}"
+        )
     return rescale_table(table, sensor.rows, sensor.cols)

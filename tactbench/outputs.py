@@ -1,0 +1,63 @@
+"""Checks on output paths, made before any work so that a bad one costs nothing."""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from pathlib import Path
+
+from tactbench.errors import TactbenchError
+
+_TMP = re.compile(r"^\..+\.(\d+)\.tmp$")  # atomic_write's temporary: .<name>.<pid>.tmp
+
+
+def writable_folder(folder: Path, flag: str) -> Path:
+    """``folder`` created if needed and proven writable; TactbenchError naming ``flag`` if not."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise TactbenchError(f"cannot write to {folder} ({exc.strerror or exc}); pass a "
+                             f"writable folder with {flag}") from None
+    return folder
+
+
+def image_path(path: Path, flag: str) -> Path:
+    """A figure path whose format matplotlib writes, in a writable folder."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    path = Path(path)
+    formats = FigureCanvasAgg(Figure()).get_supported_filetypes()
+    if path.suffix.lower().lstrip(".") not in formats:
+        raise TactbenchError(f"{flag} {path}: cannot write a {path.suffix or 'suffix-less'} "
+                             f"image; end the name in one of .{', .'.join(sorted(formats))}")
+    writable_folder(path.parent, flag)
+    return path
+
+
+def remove_stale_temporaries(folder: Path) -> int:
+    """Delete temporaries left in ``folder`` (recursively) by killed processes; returns count.
+
+    Only files named like ``atomic_write``'s temporaries whose process no longer runs.
+    """
+    removed = 0
+    for path in Path(folder).rglob(".*.tmp"):
+        match = _TMP.match(path.name)
+        if match and not _alive(int(match.group(1))):
+            path.unlink(missing_ok=True)
+            removed += 1
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
