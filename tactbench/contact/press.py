@@ -9,7 +9,7 @@ import numpy as np
 from tactbench.contact.config import ContactConfig
 from tactbench.contact.poses import grid_offsets
 from tactbench.contact.ray_grids import camera_grid, ortho_grid
-from tactbench.contact.raycast import Scene
+from tactbench.contact.raycast import Hits, Scene
 from tactbench.sensor.presets import SensorSpec
 from tactbench.vec import rotate, rotate_inverse, weighted_sum
 
@@ -89,6 +89,38 @@ class Press:
     press_depth: float
 
 
+COARSE = 4  # pixel stride of the first pressing cast, which finds where the contact can be
+
+
+def _cast_ortho(scene: Scene, rays: SensorRays, hit: np.ndarray, rotation: np.ndarray,
+                box: tuple[int, int, int, int], step: int = 1) -> Hits:
+    r0, r1, c0, c1 = box
+    n = len(range(r0, r1, step)) * len(range(c0, c1, step))
+    ortho_grid(rays.xs, rays.ys, -rays.standoff, rotation, hit,
+               np.array([r0, r1, c0, c1, step]), rays.buffer[:n])
+    return scene.cast_rays(rays.buffer[:n])
+
+
+def contact_window(coarse: Hits, rays: SensorRays, depth: float, sensor: SensorSpec
+                   ) -> tuple[int, int, int, int]:
+    """Pixel box that holds every pixel that can touch the gel, from the coarse cast.
+
+    A pixel is in contact when its surface lies within ``depth`` of the deepest surface point
+    (relative to the gel). Every coarse sample within that plus a slope allowance (3 coarse
+    steps of 70-degree surface) of the deepest coarse sample, grown by one coarse step, is kept.
+    """
+    rows, cols = sensor.rows, sensor.cols
+    gel = rays.gel.reshape(rows, cols)[COARSE // 2::COARSE, COARSE // 2::COARSE].ravel()
+    v = np.where(coarse.surface, coarse.t - rays.standoff - gel, np.inf)
+    allowance = 3.0 * COARSE * sensor.pixel_size
+    shape = len(range(COARSE // 2, rows, COARSE)), len(range(COARSE // 2, cols, COARSE))
+    near = (v <= v.min() + depth + allowance).reshape(shape)
+    r = np.flatnonzero(near.any(axis=1)) * COARSE + COARSE // 2
+    c = np.flatnonzero(near.any(axis=0)) * COARSE + COARSE // 2
+    return (max(0, r[0] - COARSE), min(rows, r[-1] + COARSE + 1),
+            max(0, c[0] - COARSE), min(cols, c[-1] + COARSE + 1))
+
+
 def press_touch(
     scene: Scene,
     rays: SensorRays,
@@ -100,47 +132,68 @@ def press_touch(
 ) -> Press | str:
     """Press the sensor with orientation ``rotation`` (3, 3) along its +z onto the object.
 
-    The full orthographic pixel grid is cast along +z from a plane ``standoff`` behind the
-    first-contact point ``hit`` (3,); the gel (flat or dome) is then placed so that the object's
-    deepest point indents it by exactly ``depth``. Returns a :class:`Press`, or the rejection
-    reason: "collision" (more than ``max_inside_fraction`` of the rays start inside a closed
-    object, i.e. the sensor body would overlap it) or "small_contact" (no hit, or fewer than
+    The orthographic pixel grid is cast along +z from a plane ``standoff`` behind the
+    first-contact point ``hit`` (3,): every ``COARSE``-th pixel first, then every pixel of the
+    :func:`contact_window` (the whole image again if the contact reaches the window's edge);
+    the gel (flat or dome) is then placed so that the object's deepest point indents it by
+    exactly ``depth``. Returns a :class:`Press`, or the rejection reason: "collision" (more
+    than ``max_inside_fraction`` of the coarse rays start inside a closed object, i.e. the
+    sensor body would overlap it) or "small_contact" (no hit, or fewer than
     ``min_contact_fraction`` of the pixels in contact).
     """
-    z = rotation[:, 2]
-    standoff = config.standoff
     rows, cols = sensor.rows, sensor.cols
-    ortho_grid(rays.xs, rays.ys, -standoff, rotation, hit, np.array([0, rows, 0, cols]),
-               rays.buffer)
-    hits = scene.cast_rays(rays.buffer)
-    if hits.inside.mean() > config.max_inside_fraction:
+    coarse = _cast_ortho(scene, rays, hit, rotation, (COARSE // 2, rows, COARSE // 2, cols),
+                         COARSE)
+    if coarse.inside.mean() > config.max_inside_fraction:
         return "collision"
+    if not coarse.surface.any():
+        return "small_contact"
+    box = contact_window(coarse, rays, depth, sensor)
+    pressed = _press_window(scene, rays, hit, rotation, depth, box, sensor, config)
+    if pressed is None:  # the contact reaches the window's edge: press the whole image
+        pressed = _press_window(scene, rays, hit, rotation, depth, (0, rows, 0, cols), sensor,
+                                config)
+    return pressed
+
+
+def _press_window(scene: Scene, rays: SensorRays, hit: np.ndarray, rotation: np.ndarray,
+                  depth: float, box: tuple[int, int, int, int], sensor: SensorSpec,
+                  config: ContactConfig) -> Press | str | None:
+    """The press computed from the pixels of ``box``; None when contact reaches its edge."""
+    r0, r1, c0, c1 = box
+    rows, cols = sensor.rows, sensor.cols
+    hits = _cast_ortho(scene, rays, hit, rotation, box)
+    index = (np.arange(r0, r1)[:, None] * cols + np.arange(c0, c1)[None, :]).ravel()
+    gel, x, y = rays.gel[index], rays.x[index], rays.y[index]
     surface = hits.surface
     if not surface.any():
         return "small_contact"
-    s = np.where(surface, hits.t - standoff, np.inf)  # object surface z relative to ``hit``
-    offset = depth + np.min(s[surface] - rays.gel[surface])  # gel plane position along z
-    h = np.where(surface, np.maximum(rays.gel + offset - s, 0.0), 0.0)
+    s = np.where(surface, hits.t - rays.standoff, np.inf)  # object surface z relative to hit
+    offset = depth + np.min(s[surface] - gel[surface])  # gel plane position along z
+    h = np.where(surface, np.maximum(gel + offset - s, 0.0), 0.0)
+    window = h.reshape(r1 - r0, c1 - c0)
+    edges = [(r0 > 0, window[0]), (r1 < rows, window[-1]), (c0 > 0, window[:, 0]),
+             (c1 < cols, window[:, -1])]
+    if any(inner and (edge > 0).any() for inner, edge in edges):
+        return None
     mask = h > config.mask_threshold
     n_contact = int(np.count_nonzero(mask))
-    if n_contact == 0 or n_contact < config.min_contact_fraction * mask.size:
+    if n_contact == 0 or n_contact < config.min_contact_fraction * rows * cols:
         return "small_contact"
     w = np.where(mask, h, 0.0)
     total = float(np.sum(w))
-    cx, cy = weighted_sum(rays.x, w) / total, weighted_sum(rays.y, w) / total
-    d2 = np.where(mask, (rays.x - cx) ** 2 + (rays.y - cy) ** 2, np.inf)
-    j = int(np.argmin(d2))
-    contact_point = hit + rotate(np.array([rays.x[j], rays.y[j], hits.t[j] - standoff]), rotation)
+    cx, cy = weighted_sum(x, w) / total, weighted_sum(y, w) / total
+    j = int(np.argmin(np.where(mask, (x - cx) ** 2 + (y - cy) ** 2, np.inf)))
+    contact_point = hit + rotate(np.array([x[j], y[j], hits.t[j] - rays.standoff]), rotation)
     pose = np.eye(4)
     pose[:3, :3] = rotation
-    pose[:3, 3] = hit + offset * z
-    return Press(
-        pose=pose,
-        height=h.reshape(sensor.rows, sensor.cols).astype(np.float32),
-        mask=mask.reshape(sensor.rows, sensor.cols),
-        contact_point=contact_point,
-        press_depth=float(h.max()),
-    )
+    pose[:3, 3] = hit + offset * rotation[:, 2]
+    height = np.zeros((rows, cols), dtype=np.float32)
+    height[r0:r1, c0:c1] = window
+    full_mask = np.zeros((rows, cols), dtype=bool)
+    full_mask[r0:r1, c0:c1] = mask.reshape(window.shape)
+    return Press(pose=pose, height=height, mask=full_mask, contact_point=contact_point,
+                 press_depth=float(h.max()))
 
 
 def camera_box(mask: np.ndarray, depth: float, sensor: SensorSpec, config: ContactConfig

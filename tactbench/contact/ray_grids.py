@@ -16,15 +16,16 @@ from numba import njit
 
 @njit(cache=True, nogil=True)
 def ortho_grid(xs, ys, z0, rotation, origin, box, out):  # pragma: no cover - compiled
-    """Rays of pixels ``box`` = (r0, r1, c0, c1): origin + R (x_c, y_r, z0), direction R e_z.
+    """Rays of every ``step``-th pixel of ``box`` = (r0, r1, c0, c1, step), row-major:
+    origin + R (x_c, y_r, z0), direction R e_z.
 
     ``xs`` (W,) and ``ys`` (H,) are pixel-centre coordinates in the sensor frame (metres),
-    ``rotation`` (3, 3) and ``origin`` (3,) float64; ``out`` ((r1 - r0) (c1 - c0), 6) float32.
+    ``rotation`` (3, 3) and ``origin`` (3,) float64; ``out`` (n, 6) float32.
     """
     n = 0
-    for r in range(box[0], box[1]):
+    for r in range(box[0], box[1], box[4]):
         y = ys[r]
-        for c in range(box[2], box[3]):
+        for c in range(box[2], box[3], box[4]):
             x = xs[c]
             for k in range(3):
                 out[n, k] = origin[k] + ((rotation[k, 0] * x + rotation[k, 1] * y)
