@@ -29,7 +29,7 @@ from tactbench.dataset.schema import (
     TOUCHES_GROUP,
     from_json,
 )
-from tactbench.errors import TactbenchError
+from tactbench.errors import TactbenchError, short_reason
 
 READ_FIX = "pass a dataset written by `tactbench generate`"
 
@@ -43,7 +43,7 @@ def open_h5(path: Path, fix: str) -> h5py.File:
     except OSError as exc:
         reason = "not an HDF5 file" if not _has_hdf5_signature(path) else "corrupt or truncated"
         raise TactbenchError(
-            f"{path} is not a readable HDF5 file ({reason}: {_short(exc)}); {fix}"
+            f"{path} is not a readable HDF5 file ({reason}: {short_reason(exc)}); {fix}"
         ) from None
 
 
@@ -52,11 +52,6 @@ def _has_hdf5_signature(path: Path) -> bool:
         return bool(h5py.is_hdf5(path))
     except OSError:
         return False
-
-
-def _short(exc: BaseException) -> str:
-    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-    return text[:120]
 
 
 def check_format(f: h5py.File, path: Path, fix: str, fmt: str = FORMAT_NAME) -> int:
@@ -207,7 +202,7 @@ class Dataset:
             elif not np.isfinite(g[TOUCHES_GROUP]["pose"][()]).all():
                 problem = "a touch pose holds NaN or infinite values"
         except (KeyError, OSError, ValueError) as exc:
-            problem = _short(exc)
+            problem = short_reason(exc)
         if problem:
             raise TactbenchError(f"cannot read object {object_id!r} from {self.path} (damaged: "
                                  f"{problem}); regenerate it with `tactbench generate`")
@@ -239,8 +234,8 @@ class Dataset:
             return read_object(group, touches)
         except (KeyError, OSError, ValueError) as exc:
             raise TactbenchError(
-                f"cannot read object {object_id!r} from {self.path} (damaged: {_short(exc)}); "
-                f"regenerate it with `tactbench generate`"
+                f"cannot read object {object_id!r} from {self.path} (damaged: "
+                f"{short_reason(exc)}); regenerate it with `tactbench generate`"
             ) from None
 
     def summary(self) -> list[dict[str, Any]]:
@@ -280,7 +275,7 @@ class Dataset:
                 })
             except (KeyError, OSError, ValueError) as exc:
                 raise TactbenchError(
-                    f"cannot read object {oid!r} from {self.path} (damaged: {_short(exc)}); "
+                    f"cannot read object {oid!r} from {self.path} (damaged: {short_reason(exc)}); "
                     f"regenerate it with `tactbench generate`"
                 ) from None
         return rows

@@ -13,7 +13,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import re
 import secrets
 import shutil
 from pathlib import Path
@@ -60,7 +59,7 @@ from tactbench.dataset.schema import (
     settings_diff,
     to_json,
 )
-from tactbench.errors import TactbenchError
+from tactbench.errors import TactbenchError, short_reason
 
 WRITE_FIX = "use a new --out or delete it"
 
@@ -350,7 +349,7 @@ class DatasetWriter:
                         old.copy(old[OBJECTS_GROUP][oid], objs, name=oid)
         except (OSError, RuntimeError) as exc:  # h5py reports a failed copy as RuntimeError
             tmp.unlink(missing_ok=True)
-            reason = getattr(exc, "strerror", None) or _first_line(exc)
+            reason = short_reason(exc)
             raise TactbenchError(
                 f"cannot write {self.path} ({reason}); free disk space "
                 f"and rerun the same command: the {len(parts)} objects done are kept in "
@@ -365,9 +364,3 @@ class DatasetWriter:
         fsync_file(tmp)
         os.replace(tmp, self.path)
         fsync_dir(self.path.parent)
-
-
-def _first_line(exc: BaseException) -> str:
-    """The OS's message inside an HDF5 error (``error message = '...'``), else its first line."""
-    found = re.search(r"error message = '([^']+)'", str(exc))
-    return found.group(1) if found else (str(exc).strip().splitlines() or [""])[0][:200]

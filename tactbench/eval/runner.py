@@ -33,7 +33,7 @@ import trimesh
 
 from tactbench.dataset import open_dataset
 from tactbench.dataset.digest import object_digest
-from tactbench.errors import TactbenchError
+from tactbench.errors import TactbenchError, short_reason
 from tactbench.eval import registry
 from tactbench.eval.metrics import MetricConfig, evaluate_mesh
 
@@ -170,11 +170,6 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
-def _short(exc: BaseException) -> str:
-    msg = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {msg[0][:300]}" if msg else type(exc).__name__
-
-
 def run_job(job: Job) -> dict[str, Any]:
     """Reconstruct, score and write one job's result; returns the result dict.
 
@@ -209,7 +204,8 @@ def run_job(job: Job) -> dict[str, Any]:
         obs = method.observe(record.touches, sensor, job.perception)
         mesh = method.reconstruct(obs, record.prompt, seed, config, progress)
     except Exception as exc:  # the method's failure is a result, not a crash of the harness
-        failure, tb = f"method raised {_short(exc)}", traceback.format_exc(limit=20)
+        failure = f"method raised {short_reason(exc, 300, with_type=True)}"
+        tb = traceback.format_exc(limit=20)
     t2 = time.perf_counter()
     if failure is None:
         metrics = evaluate_mesh(mesh, record.mesh_world(), job.metric)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from tactbench.errors import TactbenchError
+from tactbench.errors import TactbenchError, short_reason
 from tactbench.shapes.files import (
     MANIFEST_SUFFIXES,
     specs_from_file,
@@ -111,12 +111,6 @@ def resolve_shapes(arg: str, per_category: int | None = None) -> list[ObjectSpec
     )
 
 
-def _short(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    reason = text[0] if text else type(exc).__name__
-    return reason if len(reason) <= 120 else reason[:117] + "..."
-
-
 def load_object_mesh(spec: ObjectSpec) -> tuple[trimesh.Trimesh, list[str]]:
     """The object's mesh in the normalised frame (bbox centre 0, bbox diagonal 1) and warnings.
 
@@ -134,7 +128,7 @@ def load_object_mesh(spec: ObjectSpec) -> tuple[trimesh.Trimesh, list[str]]:
         loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # any loader failure is a bad-input problem
         raise TactbenchError(
-            f"cannot read mesh file {path}: {_short(exc)}; check that it is a valid "
+            f"cannot read mesh file {path}: {short_reason(exc)}; check that it is a valid "
             f"{path.suffix or 'mesh'} file or convert it to .obj/.ply/.stl"
         ) from None
     if not isinstance(loaded, trimesh.Trimesh):
