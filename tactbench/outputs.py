@@ -1,4 +1,4 @@
-"""Checks on output paths, made before any work so that a bad one costs nothing."""
+"""Output files: checks made before any work, and writes that never leave half a file."""
 
 from __future__ import annotations
 
@@ -10,6 +10,23 @@ from pathlib import Path
 from tactbench.errors import TactbenchError
 
 _TMP = re.compile(r"^\..+\.(\d+)\.tmp$")  # atomic_write's temporary: .<name>.<pid>.tmp
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise TactbenchError(f"cannot write {path} ({exc.strerror or exc}); free disk space or "
+                             "choose a writable folder, then rerun: finished results are kept"
+                             ) from None
 
 
 def writable_folder(folder: Path, flag: str) -> Path:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from tactbench.dataset import ObjectRecord
+from tactbench.outputs import atomic_write
 from tactbench.render import GT_COLOUR, View, project, render
 
 
@@ -52,7 +54,8 @@ def touch_figure(record: ObjectRecord, out: Path, n_touches: int = 6, dpi: int =
             if r == 1 and i == k - 1:
                 fig.colorbar(im, ax=a, shrink=0.8, label="mm")
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
+    image = io.BytesIO()
+    fig.savefig(image, dpi=dpi, format=out.suffix.lstrip(".").lower() or "png")
     plt.close(fig)
+    atomic_write(out, image.getvalue())
     return out

@@ -6,8 +6,9 @@ Per candidate p (Poisson-disk surface point, face normal n_p; object centre c):
   b. perceive: a sparse bundle of rays parallel to -a over the sensor area gives the robust mean
      outward normal n of the visible surface near q;
   c. align: sensor +z = -n, x = world +x (or +y) made perpendicular, y = z x x;
-  d. press: the full pixel grid cast along +z; the gel is placed so the deepest object point
-     indents it by exactly the press depth; the pose origin is the undeformed gel centre;
+  d. press: the pixel grid cast along +z (every 4th pixel, then the window that can touch the
+     gel); the gel is placed so the deepest object point indents it by exactly the press
+     depth; the pose origin is the undeformed gel centre;
   e. virtual camera: perspective rays from ``camera_offset`` behind the gel give z-depth and
      sensor-frame normals where the object penetrates the gel.
 Rejection reasons (counted in ``Contacts.rejected``): "occluded" (no usable approach),

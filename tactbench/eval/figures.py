@@ -7,6 +7,7 @@ viewer, so every method and the ground truth are shown identically.
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import trimesh
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from tactbench.outputs import atomic_write
 from tactbench.render import GT_COLOUR, PRED_COLOUR, View, render
 
 __all__ = ["Panel", "View", "figure", "render"]
@@ -52,6 +54,7 @@ def figure(rows: list[tuple[str, list[Panel]]], path: Path, view: View | None = 
             if j == 0:
                 ax.set_ylabel(label, fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    image = io.BytesIO()
+    fig.savefig(image, format="png")
+    atomic_write(path, image.getvalue())
     return path

@@ -29,8 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from tactbench.errors import TactbenchError
-from tactbench.eval.runner import atomic_write, read_result, software_versions
+from tactbench.eval.runner import read_result, software_versions
 from tactbench.eval.tables import METRICS
+from tactbench.outputs import atomic_write
 
 REFERENCE_SCHEMA = 1
 DEFAULT_TOLERANCE = {"relative": 0.05, "absolute": 0.002}

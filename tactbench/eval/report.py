@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -11,6 +10,7 @@ import trimesh
 
 from tactbench.eval import tables
 from tactbench.eval.metrics import METRIC_NAMES, normalisation, to_normalised
+from tactbench.outputs import atomic_write
 
 if TYPE_CHECKING:  # pragma: no cover
     from tactbench.eval.figures import View
@@ -34,20 +34,13 @@ def results_frame(results: list[dict[str, Any]]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(FRAME_COLUMNS))
 
 
-def _write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
 def write_table_files(table: tables.Table, stem: Path) -> list[Path]:
     """``stem``.md / .csv / .tex of one table."""
     out = []
     writers = ((".md", tables.to_markdown), (".csv", tables.to_csv), (".tex", tables.to_latex))
     for ext, fn in writers:
         p = stem.with_suffix(ext)
-        _write(p, fn(table))
+        atomic_write(p, fn(table).encode("utf-8"))
         out.append(p)
     return out
 
@@ -117,7 +110,4 @@ def write_figure(results: list[dict[str, Any]], gt_meshes: dict[str, trimesh.Tri
             panels.append(Panel(title, mesh if r["status"] == "ok" else None,
                                 note=(r.get("failure") or "")[:60]))
         rows.append((f"{cat}\n{oid}", panels))
-    tmp = out_png.with_name(f".{out_png.stem}.{os.getpid()}.tmp.png")
-    figure(rows, tmp, view)
-    os.replace(tmp, out_png)
-    return out_png
+    return figure(rows, out_png, view)

@@ -36,6 +36,7 @@ from tactbench.dataset.digest import object_digest
 from tactbench.errors import TactbenchError, short_reason
 from tactbench.eval import registry
 from tactbench.eval.metrics import MetricConfig, evaluate_mesh
+from tactbench.outputs import atomic_write
 
 RESULT_SCHEMA = 1
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -129,23 +130,6 @@ def software_versions(method_target: str | None = None) -> dict[str, str]:
     if method_target:
         out["method_entry_point"] = method_target
     return out
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise TactbenchError(f"cannot write {path} ({exc.strerror or exc}); free disk space or "
-                             "choose a writable folder, then rerun: finished results are kept"
-                             ) from None
 
 
 def read_result(path: Path) -> dict[str, Any] | None:

@@ -182,3 +182,21 @@ def test_a_full_disk_during_generate_keeps_the_finished_objects(tmp_path):
     again = _generate_limited(tmp_path, None)
     assert again.returncode == 0, again.stderr
     assert "0 simulated now" in again.stdout
+
+
+def test_a_full_disk_during_eval_keeps_the_finished_results(tiny_dataset, tmp_path):
+    """The .ply of the first result does not fit: one error line, the rerun completes."""
+    code = ("import resource, signal, sys; from tactbench.cli import main; "
+            "signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+            "resource.setrlimit(resource.RLIMIT_FSIZE, (30000, 30000)); "
+            "sys.exit(main(sys.argv[1:]))")
+    argv = eval_argv(tiny_dataset, tmp_path / "res")
+    full = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True,
+                          timeout=600)
+    assert full.returncode == 2, full.stderr
+    lines = full.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot write" in lines[0] and "File too large" in lines[0]
+    kept = len(list((tmp_path / "res").rglob("*.json")))
+    assert main(argv) == 0
+    assert len(list((tmp_path / "res").rglob("*.json"))) == 6 >= kept
+    assert not list((tmp_path / "res").rglob(".*.tmp"))
