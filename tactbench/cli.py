@@ -10,6 +10,7 @@ from tactbench import __version__
 from tactbench.cli_prior import add_prior_commands
 from tactbench.errors import TactbenchError
 from tactbench.eval.commands import add_commands as add_eval_commands
+from tactbench.eval.commands import add_executor_arguments
 from tactbench.outputs import image_path, writable_folder
 from tactbench.units import parse_length, parse_length_range
 
@@ -17,10 +18,12 @@ from tactbench.units import parse_length, parse_length_range
 def _cmd_generate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
+    from tactbench.executor import ExecutorConfig
     from tactbench.pipeline import GenerateConfig, generate
     from tactbench.sensor.optics import OpticsConfig
     from tactbench.shapes import resolve_shapes
 
+    ExecutorConfig(args.executor, args.jobs, args.address)  # checked before any work
     lo, hi = parse_length_range(args.press_depth, "--press-depth")
     if not 0 < lo <= hi <= 5e-3:
         raise TactbenchError(
@@ -47,7 +50,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     specs = resolve_shapes(args.shapes, args.per_category)
     out = Path(args.out)
     writable_folder(out.parent, "--out")
-    results = generate(specs, config, out, jobs=args.jobs, show_progress=not args.quiet)
+    results = generate(specs, config, out, jobs=args.jobs, show_progress=not args.quiet,
+                       executor=args.executor, address=args.address)
     failed = [r for r in results if "error" in r]
     for r in results:
         for w in r.get("warnings", []):
@@ -184,7 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--dome", action="store_true", help="dome-shaped gel instead of flat")
     gen.add_argument("--shadows", action="store_true", help="render contact shadows")
     gen.add_argument("--seed", type=int, default=0)
-    gen.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    gen.add_argument("--jobs", type=int, default=1, help="parallel processes (local Ray: CPUs)")
+    add_executor_arguments(gen)
     gen.add_argument("--out", default="out/ci.h5")
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(func=_cmd_generate)

@@ -6,17 +6,17 @@ stays a plain function of the previous stage's output.
 
 from __future__ import annotations
 
-import os
 import zlib
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from tactbench.contact import ContactConfig, simulate_contacts
-from tactbench.dataset import DatasetWriter, ObjectRecord, TouchSet, write_part
+from tactbench.dataset import DatasetWriter, ObjectRecord, TouchSet
 from tactbench.errors import TactbenchError
+from tactbench.executor import ExecutorConfig, TaskLost, run_tasks
 from tactbench.sensor.calibration import CalibrationTable, load_calibration
 from tactbench.sensor.deformation import DeformationConfig, deform_gel
 from tactbench.sensor.optics import OpticsConfig, render_tactile
@@ -151,23 +151,15 @@ def dataset_attrs(config: GenerateConfig, calibration: CalibrationTable) -> dict
     }
 
 
-def _worker_init() -> None:
-    """Give each worker process one BLAS/OpenMP thread (no oversubscription on 2 cores)."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    import cv2
-
-    cv2.setNumThreads(1)
-
-
-def _simulate_to_part(args: tuple[ObjectSpec, GenerateConfig, CalibrationTable, str]) -> dict:
-    spec, config, calibration, partial_dir = args
+def _simulate_task(args: tuple[ObjectSpec, GenerateConfig, CalibrationTable]
+                   ) -> ObjectRecord | dict:
+    """One object's record, or ``{"object_id", "error"}`` when it cannot be simulated (a
+    broken mesh file, no valid touch): that object is reported and left out."""
+    spec, config, calibration = args
     try:
-        record = simulate_object(spec, config, calibration)
+        return simulate_object(spec, config, calibration)
     except TactbenchError as err:
         return {"object_id": spec.object_id, "error": str(err)}
-    write_part(Path(partial_dir), record)
-    return {"object_id": spec.object_id, "touches": len(record.touches),
-            "warnings": list(record.warnings)}
 
 
 def generate(
@@ -176,17 +168,21 @@ def generate(
     out: Path,
     jobs: int = 1,
     show_progress: bool = True,
+    executor: str = "local",
+    address: str | None = None,
 ) -> list[dict]:
     """Generate (or resume) a dataset of simulated touches at ``out``.
 
     Objects already complete in ``out`` (or in its ``.partial/`` folder from an interrupted run)
-    are skipped. Returns one summary dict per object simulated in this call (with ``error`` for
-    objects that produced no valid touch; those are left out of the file and reported).
+    are skipped. Each object is one task of the executor (``tactbench.executor``: ``jobs``
+    local processes, or Ray tasks with ``executor="ray"``); the tasks return records and this
+    process alone writes them. Returns one summary dict per object simulated in this call (with
+    ``error`` for objects that produced no valid touch or whose task was lost; those are left
+    out of the file and reported).
     """
     from tqdm import tqdm
 
-    if jobs < 1:
-        raise TactbenchError(f"--jobs {jobs} is impossible; use 1 or more")
+    run = ExecutorConfig(executor, jobs, address)
     ids = [s.object_id for s in specs]
     duplicated = sorted({i for i in ids if ids.count(i) > 1})
     if duplicated:
@@ -196,24 +192,19 @@ def generate(
     results: list[dict] = []
     with DatasetWriter(out, dataset_attrs(config, calibration), order=ids) as writer:
         todo = [s for s in specs if s.object_id not in writer.done_ids()]
-        tasks = [(s, config, calibration, str(writer.partial_dir)) for s in todo]
-        bar = tqdm(total=len(tasks), desc="generate", unit="object", disable=not show_progress)
-        if jobs == 1 or len(tasks) <= 1:
-            for task in tasks:
-                results.append(_simulate_to_part(task))
-                bar.update()
-        else:
-            import multiprocessing as mp
+        bar = tqdm(total=len(todo), desc="generate", unit="object", disable=not show_progress)
 
-            with mp.get_context("spawn").Pool(jobs, initializer=_worker_init) as pool:
-                for result in pool.imap_unordered(_simulate_to_part, tasks):
-                    results.append(result)
-                    bar.update()
+        def on_result(i: int, value: ObjectRecord | dict | TaskLost) -> None:
+            if isinstance(value, TaskLost):
+                value = {"object_id": todo[i].object_id,
+                         "error": f"object {todo[i].object_id}: {value.reason}; rerun to retry"}
+            if isinstance(value, ObjectRecord):
+                writer.write(value)
+                value = {"object_id": value.object_id, "touches": len(value.touches),
+                         "warnings": list(value.warnings)}
+            results.append(value)
+            bar.update()
+
+        run_tasks(_simulate_task, [(s, config, calibration) for s in todo], run, on_result)
         bar.close()
     return results
-
-
-def with_overrides(config: GenerateConfig, **contact: object) -> GenerateConfig:
-    """A copy of ``config`` with some ``ContactConfig`` fields replaced (None = keep)."""
-    changes = {k: v for k, v in contact.items() if v is not None}
-    return replace(config, contact=replace(config.contact, **changes))

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from tactbench.errors import TactbenchError
+from tactbench.executor import EXECUTORS, ExecutorConfig
 from tactbench.outputs import remove_stale_temporaries, writable_folder
 
 METRIC_CHOICES = ("emd", "chamfer_l2", "chamfer_l1", "fscore")
@@ -30,7 +31,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                    "`tactbench methods`)")
     p.add_argument("--touches", default="20", help="touches per object: a number or 'all'")
     p.add_argument("--profile", default="cpu-fast", help="method profile (cpu-fast | paper)")
-    p.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="parallel worker processes (local Ray instance: its CPUs)")
+    add_executor_arguments(p)
     p.add_argument("--out", default="results", help="results folder")
     p.add_argument("--seed", type=int, default=0, help="base seed of the methods")
     p.add_argument("--ablate", action="append", default=[], metavar="touches=20,40,all",
@@ -94,8 +97,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from tactbench.eval import registry, report, runner, tables
     from tactbench.eval.metrics import MetricConfig
 
-    if args.jobs < 1:
-        raise TactbenchError(f"--jobs must be >= 1, got {args.jobs}")
+    executor = ExecutorConfig(args.executor, args.jobs, args.address)
     if args.points < 1 or not args.tau > 0:
         raise TactbenchError("--points must be >= 1 and --tau > 0")
     methods = list(dict.fromkeys(_names(args.method)))
@@ -122,7 +124,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     for t in info["short_touches"]:
         log(f"note: some objects have fewer than {t} touches stored; they use all they have")
     log(f"eval: {len(all_jobs)} jobs, {len(all_jobs) - len(todo)} already done, "
-        f"{len(todo)} to run with --jobs {args.jobs}")
+        f"{len(todo)} to run with --jobs {args.jobs}"
+        + (f" on Ray ({args.address or 'local'})" if args.executor == "ray" else ""))
     count = [0]
 
     def on_done(job: Any, res: dict) -> None:
@@ -133,7 +136,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             f"{job.object_id}: {what} ({res['runtime_s']['reconstruct']:.1f} s)")
 
     try:
-        runner.execute(todo, args.jobs, on_done)
+        runner.execute(todo, executor, on_done)
     except KeyboardInterrupt:
         print("interrupted; finished objects are kept, rerun the same command to resume",
               file=sys.stderr)
@@ -225,3 +228,11 @@ def _overrides(items: list[str], guidance: str | None = None,
             raise TactbenchError(f"--set {item!r} is not KEY=VALUE; e.g. --set sd_model=/models/sd")
         pairs.append((key.strip(), value))
     return tuple(pairs)
+
+
+def add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    """``--executor`` and ``--address`` (shared by generate and eval)."""
+    p.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="local processes (default) or Ray tasks (pip install -e '.[ray]')")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster to join: auto or HOST:PORT (default: a local instance)")

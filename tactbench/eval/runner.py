@@ -12,35 +12,28 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import platform
-import sys
 import time
 import traceback
 import zlib
-from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import metadata
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import trimesh
 
-from tactbench.dataset import open_dataset
+from tactbench.dataset import ObjectRecord, open_dataset
 from tactbench.dataset.digest import object_digest
 from tactbench.errors import TactbenchError, short_reason
 from tactbench.eval import registry
 from tactbench.eval.metrics import MetricConfig, evaluate_mesh
+from tactbench.executor import ExecutorConfig, TaskLost, run_tasks
 from tactbench.outputs import atomic_write
 
 RESULT_SCHEMA = 1
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-               "NUMEXPR_NUM_THREADS")
 
 
 @dataclass(frozen=True)
@@ -154,39 +147,62 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
-def run_job(job: Job) -> dict[str, Any]:
-    """Reconstruct, score and write one job's result; returns the result dict.
+@dataclass(frozen=True)
+class JobInput:
+    """What a job reads from the dataset: the object's first K touches and the file's facts."""
 
-    A method that raises, or returns something unscorable, gives a result with status "failed"
-    and the reason: it is recorded, never dropped. Dataset problems raise TactbenchError.
-    """
-    t0 = time.perf_counter()
-    method = registry.load_method(job.method)
-    config = registry.resolve_config(job.method, method, job.profile)
-    config = registry.apply_overrides(config, job.overrides)
-    cfg_dict = registry.config_dict(config)
+    record: ObjectRecord
+    sensor: dict[str, Any]
+    fingerprint: str
+    stored_digest: str
+    stored: int
+
+
+def read_input(job: Job) -> JobInput:
+    """The input of ``job`` from its dataset (run where the file is: a local worker, the
+    driver of a Ray run)."""
     with open_dataset(job.data) as ds:
-        fingerprint = dataset_fingerprint(ds.attrs)
-        stored_digest = ds.stored_digest(job.object_id)
         stored = ds.n_touches(job.object_id)
         k = stored if job.touches is None else min(job.touches, stored)
-        record = ds.read(job.object_id, k)
-        sensor = ds.sensor
+        return JobInput(ds.read(job.object_id, k), ds.sensor, dataset_fingerprint(ds.attrs),
+                        ds.stored_digest(job.object_id), stored)
+
+
+def run_job(job: Job) -> tuple[dict[str, Any], bytes | None]:
+    """Read, reconstruct and score one job (a local task); see :func:`compute_job`."""
+    return compute_job((job, read_input(job)))
+
+
+def compute_job(task: tuple[Job, JobInput]) -> tuple[dict[str, Any], bytes | None]:
+    """Reconstruct and score one job; returns the result dict and the mesh as PLY bytes.
+
+    Writes nothing (the driver stores both with :func:`store_result`). A method that raises,
+    or returns something unscorable, gives a result with status "failed" and the reason: it is
+    recorded, never dropped.
+    """
+    job, data = task
+    t0 = time.perf_counter()
+    method = registry.load_method(job.method)
+    config = registry.apply_overrides(registry.resolve_config(job.method, method, job.profile),
+                                      job.overrides)
+    record = data.record
     notes: list[str] = []
-    if job.touches is not None and stored < job.touches:
-        notes.append(f"only {stored} touches stored; used all of them instead of {job.touches}")
-    seed = object_seed(job.seed, job.object_id)
+    if job.touches is not None and data.stored < job.touches:
+        notes.append(f"only {data.stored} touches stored; used all of them instead of "
+                     f"{job.touches}")
     last_progress: list[str] = []
 
     def progress(fraction: float, message: str) -> None:
         last_progress[:] = [f"{100 * fraction:.0f}% {message}"]
 
     mesh: Any = None
+    metrics: Any = None
     failure = tb = None
     t1 = time.perf_counter()
     try:
-        obs = method.observe(record.touches, sensor, job.perception)
-        mesh = method.reconstruct(obs, record.prompt, seed, config, progress)
+        obs = method.observe(record.touches, data.sensor, job.perception)
+        mesh = method.reconstruct(obs, record.prompt, object_seed(job.seed, job.object_id),
+                                  config, progress)
     except Exception as exc:  # the method's failure is a result, not a crash of the harness
         failure = f"method raised {short_reason(exc, 300, with_type=True)}"
         tb = traceback.format_exc(limit=20)
@@ -195,28 +211,39 @@ def run_job(job: Job) -> dict[str, Any]:
         metrics = evaluate_mesh(mesh, record.mesh_world(), job.metric)
         failure = metrics.failure
         notes += [str(n) for n in getattr(mesh, "metadata", {}).get("notes", [])]
-    t3 = time.perf_counter()
-    jpath, ppath = result_paths(job.out, job.method, job.touches, job.object_id)
-    mesh_name = None
-    jpath.unlink(missing_ok=True)  # the JSON is the commit marker: never pair an old one with a
-    ppath.unlink(missing_ok=True)  # new mesh, nor leave an old mesh beside a new result
-    if isinstance(mesh, trimesh.Trimesh) and len(mesh.faces):
-        plain = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=False)
-        if not np.isfinite(plain.vertices).all():
-            plain.remove_unreferenced_vertices()
-        if np.isfinite(plain.vertices).all():
-            atomic_write(ppath, plain.export(file_type="ply"))
-            mesh_name = ppath.name
-    result = {
+    ply = _ply_bytes(mesh)
+    result = _result_dict(job, data, registry.config_dict(config), failure, tb, metrics,
+                          n_faces=len(mesh.faces) if ply else None, notes=notes,
+                          last_progress=last_progress[0] if last_progress else None,
+                          runtime={"reconstruct": t2 - t1, "metrics": time.perf_counter() - t2,
+                                   "total": time.perf_counter() - t0})
+    return result, ply
+
+
+def _ply_bytes(mesh: Any) -> bytes | None:
+    """The reconstruction as PLY (finite vertices only), or None when there is none."""
+    if not (isinstance(mesh, trimesh.Trimesh) and len(mesh.faces)):
+        return None
+    plain = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=False)
+    if not np.isfinite(plain.vertices).all():
+        plain.remove_unreferenced_vertices()
+    return plain.export(file_type="ply") if np.isfinite(plain.vertices).all() else None
+
+
+def _result_dict(job: Job, data: JobInput, cfg_dict: dict[str, Any], failure: str | None,
+                 tb: str | None, metrics: Any, n_faces: int | None, notes: list[str],
+                 last_progress: str | None, runtime: dict[str, float]) -> dict[str, Any]:
+    record = data.record
+    return {
         "schema": RESULT_SCHEMA,
-        "key": job_key(job, cfg_dict, fingerprint, stored_digest),
+        "key": job_key(job, cfg_dict, data.fingerprint, data.stored_digest),
         "object_id": record.object_id,
         "category": record.category,
         "prompt": record.prompt,
         "method": job.method,
         "profile": job.profile,
         "method_config": _jsonable(cfg_dict),
-        "seed": seed,
+        "seed": object_seed(job.seed, job.object_id),
         "touches": touches_label(job.touches),
         "n_touches": int(len(record.touches)),
         "perception": job.perception,
@@ -228,71 +255,75 @@ def run_job(job: Job) -> dict[str, Any]:
             for name in ("emd", "chamfer_l2", "chamfer_l1", "fscore", "precision", "recall")
         },
         "metric_config": job.metric.to_dict(),
-        "runtime_s": {"reconstruct": t2 - t1, "metrics": t3 - t2, "total": t3 - t0},
-        "mesh": mesh_name,
-        "n_faces": int(len(mesh.faces)) if mesh_name else None,
+        "runtime_s": runtime,
+        "mesh": result_paths(job.out, job.method, job.touches, job.object_id)[1].name
+        if n_faces else None,
+        "n_faces": None if n_faces is None else int(n_faces),
         "notes": notes,
-        "last_progress": last_progress[0] if last_progress else None,
-        "data": {"path": str(job.data), "fingerprint": fingerprint,
+        "last_progress": last_progress,
+        "data": {"path": str(job.data), "fingerprint": data.fingerprint,
                  "digest": object_digest(record)},
         "versions": software_versions(registry.installed()[job.method].value),
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
+
+
+def store_result(job: Job, result: dict[str, Any], ply: bytes | None) -> None:
+    """Write the mesh, then the JSON (the commit marker), both atomically (the driver only)."""
+    jpath, ppath = result_paths(job.out, job.method, job.touches, job.object_id)
+    jpath.unlink(missing_ok=True)  # never pair an old JSON with a new mesh,
+    ppath.unlink(missing_ok=True)  # nor leave an old mesh beside a new result
+    if ply is not None:
+        atomic_write(ppath, ply)
     atomic_write(jpath, (json.dumps(result, indent=1, sort_keys=True) + "\n").encode())
-    return result
 
 
-@contextmanager
-def single_threaded_env() -> Iterator[None]:
-    """Set the BLAS/OpenMP thread variables to 1 while worker processes are started."""
-    saved = {v: os.environ.get(v) for v in THREAD_VARS}
-    os.environ.update({v: "1" for v in THREAD_VARS})
-    try:
-        yield
-    finally:
-        for v, old in saved.items():
-            if old is None:
-                os.environ.pop(v, None)
-            else:
-                os.environ[v] = old
+def lost_result(job: Job, reason: str) -> dict[str, Any]:
+    """The failed result of a job whose worker died twice (Ray): recorded, never dropped."""
+    with open_dataset(job.data) as ds:
+        data = JobInput(ds.read(job.object_id, 0), ds.sensor, dataset_fingerprint(ds.attrs),
+                        ds.stored_digest(job.object_id), ds.n_touches(job.object_id))
+    config = registry.apply_overrides(registry.resolve_config(
+        job.method, registry.load_method(job.method), job.profile), job.overrides)
+    return _result_dict(job, data, registry.config_dict(config), f"task lost: {reason}", None,
+                        None, None, [], None, {"reconstruct": float("nan")})
 
 
-def _worker_init() -> None:
-    if "torch" in sys.modules:  # pragma: no cover - only when a method imported torch early
-        sys.modules["torch"].set_num_threads(1)
+class _Inputs:
+    """The Ray tasks' items, read from the dataset in the driver when each is submitted."""
+
+    def __init__(self, jobs: list[Job]) -> None:
+        self.jobs = jobs
+
+    def __len__(self) -> int:
+        return len(self.jobs)
+
+    def __getitem__(self, i: int) -> tuple[Job, JobInput]:
+        return self.jobs[i], read_input(self.jobs[i])
 
 
-def execute(jobs: list[Job], n_workers: int,
+def execute(jobs: list[Job], executor: ExecutorConfig,
             on_done: Callable[[Job, dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Run ``jobs`` (in this process when ``n_workers`` is 1, else in spawned workers)."""
+    """Run ``jobs`` with ``executor`` and store each result as it arrives (in the driver).
+
+    Local workers read the dataset themselves; Ray tasks get each object's touches through
+    the object store, so no shared file system is needed.
+    """
     results: list[dict[str, Any]] = []
 
-    def done(job: Job, res: dict[str, Any]) -> None:
-        results.append(res)
+    def on_result(i: int, value: Any) -> None:
+        job = jobs[i]
+        result, ply = (lost_result(job, value.reason), None) if isinstance(value, TaskLost) \
+            else value
+        store_result(job, result, ply)
+        results.append(result)
         if on_done is not None:
-            on_done(job, res)
+            on_done(job, result)
 
-    if n_workers <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            done(job, run_job(job))
-        return results
-    with single_threaded_env():
-        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=get_context("spawn"),
-                                   initializer=_worker_init)
-        try:
-            futures = {pool.submit(run_job, job): job for job in jobs}
-            pending = set(futures)
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    done(futures[fut], fut.result())
-        except BrokenProcessPool:
-            raise TactbenchError(
-                "a worker process died (out of memory or a crash in a native library); finished "
-                "objects are kept, rerun the same command to resume or use --jobs 1 to see which"
-            ) from None
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+    if executor.kind == "ray":
+        run_tasks(compute_job, _Inputs(jobs), executor, on_result)
+    else:
+        run_tasks(run_job, jobs, executor, on_result)
     return results
 
 
