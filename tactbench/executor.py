@@ -152,7 +152,9 @@ def _ray_loop(ray: Any, fn: Callable[[Any], Any], items: Sequence[Any],
               on_result: Callable[[int, Any], None]) -> None:
     task = ray.remote(num_cpus=1, max_retries=1, retry_exceptions=False)(_ray_task)
     fn_ref = ray.put(fn)
-    window = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))  # bounded memory in flight
+    # One task in flight per cluster CPU: greedy list scheduling like the local pool, and the
+    # driver holds at most that many objects' touches at a time.
+    window = max(1, int(ray.cluster_resources().get("CPU", 1)))
     pending: dict[Any, int] = {}
     nxt = 0
     while nxt < len(items) or pending:

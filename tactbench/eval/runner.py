@@ -1,11 +1,13 @@
 """``tactbench eval``: one job per (object, method, touches), resumable, optionally parallel.
 
-Each job writes ``<out>/<method>/t<K>/<object_id>.ply`` (the reconstruction, world frame) and then
-``<object_id>.json`` (the result), both atomically (temporary file + ``os.replace``), so an
-interrupted run loses at most the jobs in progress. A job whose JSON exists with the same key
-(method, profile, method config, touches, seed, perception, metric config, dataset fingerprint)
-is skipped on rerun. Jobs are deterministic: the seed of an object depends only on the base seed
-and the object id, so ``--jobs N`` writes the same metrics and meshes as ``--jobs 1``.
+Jobs run as tasks of an executor (``tactbench.executor``: local processes or Ray) and return
+their result and mesh; the driver writes ``<out>/<method>/t<K>/<object_id>.ply`` (the
+reconstruction, world frame) and then ``<object_id>.json`` (the result), both atomically
+(temporary file + ``os.replace``), so an interrupted run loses at most the jobs in progress.
+A job whose JSON exists with the same key (method, profile, method config, touches, seed,
+perception, metric config, dataset fingerprint, object digest) is skipped on rerun. Jobs are
+deterministic: the seed of an object depends only on the base seed and the object id, so
+``--jobs N`` and ``--executor ray`` write the same metrics and meshes as ``--jobs 1``.
 """
 
 from __future__ import annotations

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import pytest
@@ -9,9 +10,20 @@ import pytest
 from tactbench.cli import main
 from tactbench.eval.regress import load_results
 
-pytest.importorskip("ray")
+
+def test_a_lost_job_is_a_failed_result_counted_in_the_tables(tiny_dataset: Path, tmp_path: Path):
+    from tactbench.eval.metrics import MetricConfig
+    from tactbench.eval.runner import Job, lost_result
+
+    job = Job(str(tiny_dataset), "box_000", "hull", "cpu-fast", 4, 0, "oracle", MetricConfig(),
+              str(tmp_path))
+    res = lost_result(job, "its Ray worker died twice (WorkerCrashedError)")
+    assert res["status"] == "failed" and res["metrics"] is None
+    assert res["failure"] == "task lost: its Ray worker died twice (WorkerCrashedError)"
+    assert res["category"] == "box" and res["object_id"] == "box_000" and res["mesh"] is None
 
 
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="needs ray")
 def test_eval_on_ray_gives_the_metrics_of_one_job(local_ray, tiny_dataset: Path, tmp_path: Path):
     def run(out: Path, *extra: str) -> dict:
         argv = ["eval", "--data", str(tiny_dataset), "--method", "hull,poisson", "--touches",
