@@ -68,6 +68,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                    "reference's, else cpu-fast)")
     r.add_argument("--metric", default=None, choices=METRIC_CHOICES,
                    help="with --update: metric (default: the reference's, else emd)")
+    r.add_argument("--method", default=None,
+                   help="compare only these methods (comma list), e.g. hull,poisson")
     r.set_defaults(func=cmd_regress)
 
     m = subparsers.add_parser("methods", help="list the installed reconstruction methods")
@@ -193,6 +195,8 @@ def cmd_regress(args: argparse.Namespace) -> int:
         print(f"wrote {ref_path}: {n} {metric} values of {len(ref['entries'])} methods "
               f"({touches} touches, profile {profile})")
         return 0
+    if args.method:
+        existing, results = regress.only_methods(existing, results, _names(args.method))
     rows = regress.compare(existing, results)
     warn = regress.fingerprint_warning(existing, results)
     if warn:

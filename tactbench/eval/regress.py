@@ -135,6 +135,18 @@ def compare(reference: dict[str, Any], results: dict[tuple[str, str], dict]) -> 
     return rows
 
 
+def only_methods(reference: dict[str, Any], results: dict[tuple[str, str], dict],
+                 methods: list[str]) -> tuple[dict[str, Any], dict[tuple[str, str], dict]]:
+    """The reference and results restricted to ``methods`` (``regress --method``)."""
+    unknown = [m for m in methods if m not in reference["entries"]]
+    if unknown:
+        raise TactbenchError(f"--method {unknown[0]}: the reference has no entries for it; it "
+                             f"holds {', '.join(sorted(reference['entries']))}")
+    entries = {m: v for m, v in reference["entries"].items() if m in methods}
+    return ({**reference, "entries": entries},
+            {k: v for k, v in results.items() if k[0] in methods})
+
+
 def format_comparison(rows: list[Comparison], metric: str) -> str:
     """Plain-text table plus a one-line summary."""
     def num(x: float | None) -> str:

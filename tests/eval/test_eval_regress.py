@@ -173,3 +173,18 @@ def test_a_reference_entry_that_is_no_number_is_one_clear_error(reference: Path,
     assert run(bad, write_results(tmp_path / "r", BASE)) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "hull/bottle-0000" in err and "not a finite number" in err
+
+
+def test_method_restricts_the_comparison(reference: Path, tmp_path: Path, capsys):
+    """A reader who ran only hull: --method hull compares hull alone; poisson is not MISSING."""
+    only_hull = {k: v for k, v in BASE.items() if k[0] == "hull"}
+    res = write_results(tmp_path / "r", only_hull)
+    assert run(reference, res) == 1
+    capsys.readouterr()
+    code = main(["regress", "--reference", str(reference), "--results", str(res),
+                 "--method", "hull"])
+    out = capsys.readouterr().out
+    assert code == 0 and "2 within tolerance" in out and "poisson" not in out
+    code = main(["regress", "--reference", str(reference), "--results", str(res),
+                 "--method", "hull,touchsdf"])
+    assert code == 2 and "no entries for it" in capsys.readouterr().err
