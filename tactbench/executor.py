@@ -166,8 +166,7 @@ def _ray_loop(ray: Any, fn: Callable[[Any], Any], items: Sequence[Any],
         try:
             value = ray.get(done[0])
         except ray.exceptions.RayTaskError as exc:
-            cause = exc.as_instanceof_cause()
-            if isinstance(cause, TactbenchError) or isinstance(exc.cause, TactbenchError):
+            if isinstance(exc.cause, TactbenchError):
                 raise TactbenchError(str(exc.cause)) from None
             raise
         except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
