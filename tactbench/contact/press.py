@@ -10,6 +10,7 @@ from tactbench.contact.config import ContactConfig
 from tactbench.contact.poses import grid_offsets
 from tactbench.contact.ray_grids import camera_grid, ortho_grid
 from tactbench.contact.raycast import Hits, Scene
+from tactbench.sensor.deformation import nonzero_box
 from tactbench.sensor.presets import SensorSpec
 from tactbench.vec import rotate, rotate_inverse, weighted_sum
 
@@ -101,6 +102,12 @@ def _cast_ortho(scene: Scene, rays: SensorRays, hit: np.ndarray, rotation: np.nd
     return scene.cast_rays(rays.buffer[:n])
 
 
+def _window_index(box: tuple[int, int, int, int], cols: int) -> np.ndarray:
+    """Row-major flat pixel indices of ``box`` = (r0, r1, c0, c1) in an image ``cols`` wide."""
+    r0, r1, c0, c1 = box
+    return (np.arange(r0, r1)[:, None] * cols + np.arange(c0, c1)[None, :]).ravel()
+
+
 def contact_window(coarse: Hits, rays: SensorRays, depth: float, sensor: SensorSpec
                    ) -> tuple[int, int, int, int]:
     """Pixel box that holds every pixel that can touch the gel, from the coarse cast.
@@ -163,7 +170,7 @@ def _press_window(scene: Scene, rays: SensorRays, hit: np.ndarray, rotation: np.
     r0, r1, c0, c1 = box
     rows, cols = sensor.rows, sensor.cols
     hits = _cast_ortho(scene, rays, hit, rotation, box)
-    index = (np.arange(r0, r1)[:, None] * cols + np.arange(c0, c1)[None, :]).ravel()
+    index = _window_index(box, cols)
     gel, x, y = rays.gel[index], rays.x[index], rays.y[index]
     surface = hits.surface
     if not surface.any():
@@ -207,17 +214,15 @@ def camera_box(mask: np.ndarray, depth: float, sensor: SensorSpec, config: Conta
     farther from the image centre than the orthographic contact. So the orthographic mask's box,
     scaled away from the centre by that factor, plus 2 pixels, bounds the camera's contact.
     """
-    rows = np.flatnonzero(mask.any(axis=1))
-    cols = np.flatnonzero(mask.any(axis=0))
-    if len(rows) == 0:
+    box = nonzero_box(mask, 0)
+    if box is None:
         return None
     reach = 2.0 * depth + (config.dome_height if config.dome else 0.0)
     if reach >= 0.5 * sensor.camera_offset:
         return 0, sensor.rows, 0, sensor.cols
     factor = 1.0 / (1.0 - reach / sensor.camera_offset)
     out = []
-    for lo, hi, size in ((rows[0], rows[-1] + 1, sensor.rows), (cols[0], cols[-1] + 1,
-                                                                 sensor.cols)):
+    for lo, hi, size in ((box[0], box[1], sensor.rows), (box[2], box[3], sensor.cols)):
         a, b = lo - size / 2.0, hi - size / 2.0
         out += [max(0, int(np.floor(size / 2.0 + min(a, a * factor))) - 2),
                 min(size, int(np.ceil(size / 2.0 + max(b, b * factor))) + 2)]
@@ -257,10 +262,9 @@ def virtual_camera(
     t = np.where(hits.surface, hits.t, np.inf)
     finite = np.isfinite(t)
     tt = np.where(finite, t, 0.0)
-    gx = np.broadcast_to(rays.xs[None, c0:c1], (r1 - r0, c1 - c0)).ravel()
-    gy = np.broadcast_to(rays.ys[r0:r1, None], (r1 - r0, c1 - c0)).ravel()
+    index = _window_index(box, sensor.cols)
     f = sensor.camera_offset
-    z_gel = dome_profile(gx / f * tt, gy / f * tt, rays.dome_radius)
+    z_gel = dome_profile(rays.x[index] / f * tt, rays.y[index] / f * tt, rays.dome_radius)
     penetration = z_gel - (tt - f)
     contact = (finite & (penetration > config.mask_threshold)
                & (penetration <= 2.0 * press.press_depth))
