@@ -10,7 +10,7 @@ from tactbench import __version__
 from tactbench.cli_prior import add_prior_commands
 from tactbench.errors import TactbenchError
 from tactbench.eval.commands import add_commands as add_eval_commands
-from tactbench.eval.commands import add_executor_arguments
+from tactbench.executor import add_executor_arguments
 from tactbench.outputs import image_path, writable_folder
 from tactbench.units import parse_length, parse_length_range
 

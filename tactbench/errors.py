@@ -12,14 +12,20 @@ class TactbenchError(Exception):
 def short_reason(exc: BaseException, limit: int = 120, with_type: bool = False) -> str:
     """One line of ``exc`` for an error message, at most ``limit`` characters.
 
-    An HDF5 error carries the operating system's message (``error message = '...'``, e.g.
-    'No space left on device'); that is taken instead of HDF5's first line.
+    The operating system's own message is taken where there is one: an OSError's
+    ``strerror`` (e.g. 'No space left on device', without errno and file name), or the
+    ``error message = '...'`` inside an HDF5 error; else the first line of the message.
     """
     import re
 
     text = str(exc).strip()
     found = re.search(r"error message = '([^']+)'", text)
-    line = found.group(1) if found else (text.splitlines() or [type(exc).__name__])[0]
+    if isinstance(exc, OSError) and exc.strerror:
+        line = exc.strerror
+    elif found:
+        line = found.group(1)
+    else:
+        line = (text.splitlines() or [type(exc).__name__])[0]
     if with_type:
         line = f"{type(exc).__name__}: {line}"
     return line if len(line) <= limit else line[:limit - 3] + "..."

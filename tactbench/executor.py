@@ -18,6 +18,7 @@ stops the run with that error, whatever the executor.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -54,6 +55,14 @@ class TaskLost:
     """The value of a task whose worker died twice (killed, out of memory, a native crash)."""
 
     reason: str
+
+
+def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--executor`` and ``--address`` of ``tactbench generate`` and ``tactbench eval``."""
+    parser.add_argument("--executor", choices=EXECUTORS, default="local",
+                        help="local processes (default) or Ray tasks (pip install -e '.[ray]')")
+    parser.add_argument("--address", default=None,
+                        help="Ray cluster to join: auto or HOST:PORT (default: a local instance)")
 
 
 def run_tasks(fn: Callable[[Any], Any], items: Sequence[Any], config: ExecutorConfig,

@@ -7,7 +7,7 @@ import re
 import tempfile
 from pathlib import Path
 
-from tactbench.errors import TactbenchError
+from tactbench.errors import TactbenchError, short_reason
 
 _TMP = re.compile(r"^\..+\.(\d+)\.tmp$")  # atomic_write's temporary: .<name>.<pid>.tmp
 
@@ -24,7 +24,7 @@ def atomic_write(path: Path, data: bytes) -> None:
         os.replace(tmp, path)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
-        raise TactbenchError(f"cannot write {path} ({exc.strerror or exc}); free disk space or "
+        raise TactbenchError(f"cannot write {path} ({short_reason(exc)}); free disk space or "
                              "choose a writable folder, then rerun: finished results are kept"
                              ) from None
 
@@ -37,7 +37,7 @@ def writable_folder(folder: Path, flag: str) -> Path:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
             pass
     except OSError as exc:
-        raise TactbenchError(f"cannot write to {folder} ({exc.strerror or exc}); pass a "
+        raise TactbenchError(f"cannot write to {folder} ({short_reason(exc)}); pass a "
                              f"writable folder with {flag}") from None
     return folder
 

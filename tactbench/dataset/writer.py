@@ -126,7 +126,7 @@ def write_part(partial_dir: str | os.PathLike, record: ObjectRecord) -> Path:
     except OSError as exc:
         tmp.unlink(missing_ok=True)
         raise TactbenchError(
-            f"cannot write object {record.object_id} to {pdir} ({exc.strerror or exc}); free "
+            f"cannot write object {record.object_id} to {pdir} ({short_reason(exc)}); free "
             "disk space and rerun the same command: the objects done so far are kept"
         ) from None
     except BaseException:
@@ -196,7 +196,7 @@ class DatasetWriter:
         try:
             self.partial_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise TactbenchError(f"cannot create {self.partial_dir} ({exc.strerror or exc}); "
+            raise TactbenchError(f"cannot create {self.partial_dir} ({short_reason(exc)}); "
                                  f"pick a writable --out") from None
         self._lock = try_lock(self.partial_dir)
         if self._lock is None:
@@ -349,9 +349,8 @@ class DatasetWriter:
                         old.copy(old[OBJECTS_GROUP][oid], objs, name=oid)
         except (OSError, RuntimeError) as exc:  # h5py reports a failed copy as RuntimeError
             tmp.unlink(missing_ok=True)
-            reason = short_reason(exc)
             raise TactbenchError(
-                f"cannot write {self.path} ({reason}); free disk space "
+                f"cannot write {self.path} ({short_reason(exc)}); free disk space "
                 f"and rerun the same command: the {len(parts)} objects done are kept in "
                 f"{self.partial_dir}"
             ) from None

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from tactbench.errors import TactbenchError
-from tactbench.executor import EXECUTORS, ExecutorConfig
+from tactbench.executor import ExecutorConfig, add_executor_arguments
 from tactbench.outputs import remove_stale_temporaries, writable_folder
 
 METRIC_CHOICES = ("emd", "chamfer_l2", "chamfer_l1", "fscore")
@@ -232,11 +232,3 @@ def _overrides(items: list[str], guidance: str | None = None,
             raise TactbenchError(f"--set {item!r} is not KEY=VALUE; e.g. --set sd_model=/models/sd")
         pairs.append((key.strip(), value))
     return tuple(pairs)
-
-
-def add_executor_arguments(p: argparse.ArgumentParser) -> None:
-    """``--executor`` and ``--address`` (shared by generate and eval)."""
-    p.add_argument("--executor", choices=EXECUTORS, default="local",
-                   help="local processes (default) or Ray tasks (pip install -e '.[ray]')")
-    p.add_argument("--address", default=None,
-                   help="Ray cluster to join: auto or HOST:PORT (default: a local instance)")
