@@ -1,4 +1,4 @@
-"""Does the prior see in stage 1 what it was trained on? (PLATFORM.md's cheap check.)
+"""Does the prior see in stage 1 what it was trained on? (a cheap check before any SDS run)
 
     python benchmarks/prior_render_check.py --data bench3.h5 --objects bowl-0001,mug-0001
 
@@ -7,7 +7,7 @@ views as the guidance does, and print the embedded prior's noise-prediction erro
 prompt, fixed noise, t = 50 / 150 / 300 of 1000) on five renders of the same views:
 
 * ``stage1``: the stage-1 renderer on the fitted field, as SDS sees it by default;
-* ``stage1 px=P``: the same with ``guidance_normal_px = P`` (normals over ~P pixels);
+* ``stage1 px=P``: the same with ``guidance.views.normal_px = P`` (normals over ~P pixels);
 * ``fitted mesh ss2`` / ``ss1``: the field's marching-cubes mesh rendered like the prior's
   training data (2x2 supersampled) and without supersampling;
 * ``ground truth ss2``: the object itself, like the training data.
@@ -23,13 +23,14 @@ import argparse
 
 import torch
 
+from reconstruct.geometry import extract_mesh
 from reconstruct.guidance.prior import load_prior
 from reconstruct.guidance.prior.data import render_normal_views
 from reconstruct.guidance.prior.diffusion import denoising_loss
-from reconstruct.methods.stage1 import extract_stage1, fit_stage1
-from reconstruct.methods.stage1_guidance import guidance_view
 from reconstruct.methods.tactile_only import TactileOnlyConfig, TactileOnlyMethod
-from reconstruct.render import get_profile, object_fov, orbit_cameras, render_normal_maps
+from reconstruct.render import object_fov, orbit_cameras, render_normal_maps
+from reconstruct.stage1 import fit_stage1
+from reconstruct.stage1.guided_views import guidance_view
 from tactbench.dataset import open_dataset
 
 TIMESTEPS = (50, 150, 300)
@@ -50,12 +51,12 @@ def object_renders(rec, sensor, px: float, views: int, size: int = 32
     """The five renders of the module docstring, (views, 3, size, size) each."""
     cfg = TactileOnlyConfig.profile("cpu-fast").stage1
     obs = TactileOnlyMethod().observe(rec.touches, sensor, "oracle")
-    field, bound, hist = fit_stage1(obs, None, rec.prompt, cfg, 0)
-    fitted = extract_stage1(field, bound, cfg)
+    field, bound, hist = fit_stage1(obs, cfg, 0)
+    fitted = extract_mesh(field.sdf, bound, cfg.meshing.resolution, largest_only=True)
     fov = object_fov(cfg.bound_margin)
     cams, k = orbit_cameras(bound, views, torch.Generator().manual_seed(1), size=size,
                             fov_deg=fov)
-    neus, inv_s = get_profile(cfg.render_profile), torch.tensor(hist[-1]["inv_s"])
+    neus, inv_s = cfg.renderer, torch.tensor(hist[-1]["inv_s"])
     out = {}
     for name, p in (("stage1", 0.0), (f"stage1 px={px:g}", px)):
         with torch.no_grad():

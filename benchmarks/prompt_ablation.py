@@ -8,7 +8,7 @@ Prompts: ``incorrect`` "an airplane" (a category the prior knows but the objects
 ``empty`` "" (the prior's unconditional model), ``class`` the object's prompt ("a mug"),
 ``detailed`` the procedural generator's own caption of that object
 (``tactbench.shapes.describe(category, seed)``). Every run goes through ``tactbench eval``
-(``--set prompt=...``), so it is resumable and its results sit in ``<out>/<prompt>/``.
+(``--set guidance.prompt=...``), so it is resumable and its results sit in ``<out>/<prompt>/``.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ def run_variant(args: argparse.Namespace, variant: str, objects: list[dict]) -> 
             "--out", str(out), "--no-figure", "--quiet"]
     if variant == "detailed":  # one caption, so one eval call, per object: --jobs of them at once
         calls = [[*base, "--jobs", "1", "--objects", obj["id"], "--set",
-                  f"prompt={describe(obj['category'], obj['seed'])}"] for obj in objects]
+                  f"guidance.prompt={describe(obj['category'], obj['seed'])}"] for obj in objects]
         spawn = multiprocessing.get_context("spawn")  # forking after torch's threads can hang
         with ProcessPoolExecutor(max(1, args.jobs), mp_context=spawn) as pool:
             codes = list(pool.map(tactbench, calls))
@@ -45,8 +45,8 @@ def run_variant(args: argparse.Namespace, variant: str, objects: list[dict]) -> 
             raise SystemExit(max(codes))
         return
     ids = ",".join(o["id"] for o in objects)
-    extra = {"incorrect": ["--set", f"prompt={INCORRECT}"], "empty": ["--set", "prompt="],
-             "class": []}[variant]
+    extra = {"incorrect": ["--set", f"guidance.prompt={INCORRECT}"],
+             "empty": ["--set", "guidance.prompt="], "class": []}[variant]
     code = tactbench([*base, "--jobs", str(args.jobs), "--objects", ids, *extra])
     if code:
         raise SystemExit(code)

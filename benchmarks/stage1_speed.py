@@ -25,33 +25,32 @@ import statistics
 import sys
 import time
 
-from reconstruct.methods.stage1 import Stage1Config, fit_stage1, torch_threads
+from reconstruct.guidance import GuidanceConfig, ViewConfig
 from reconstruct.methods.tactile_only import TactileOnlyConfig, TactileOnlyMethod
 from reconstruct.observations import TactileObservations
+from reconstruct.stage1 import Guided, Stage1Config, fit_stage1
+from reconstruct.threads import TORCH_THREADS_ENV, torch_threads
 from tactbench.dataset import open_dataset
 
 
 def tiny_sd():
     """Tiny random SD components at 32x32 (reconstruct.guidance.tiny_sd; timing only)."""
-    from reconstruct.guidance import GuidanceConfig, StableDiffusionGuidance
+    from reconstruct.guidance import SDSConfig, StableDiffusionGuidance
     from reconstruct.guidance.tiny_sd import tiny_sd_components
 
     return StableDiffusionGuidance(components=tiny_sd_components(32),
-                                   config=GuidanceConfig.profile("cpu-fast"),
+                                   config=SDSConfig.preset("cpu-fast"),
                                    resolution=32, device="cpu")
 
 
-def step_times(obs: TactileObservations, guidance, cfg: Stage1Config, steps: int) -> list[float]:
+def step_times(obs: TactileObservations, guided: Guided | None, cfg: Stage1Config, steps: int
+               ) -> list[float]:
     """Per-step seconds of ``steps`` steps after 5 warm-up steps (all levels unlocked)."""
-    levels = cfg.levels
-    if levels is None:
-        from reconstruct.geometry import get_sdf_profile
-
-        grid = get_sdf_profile(cfg.sdf_profile).grid
-        levels = (grid.levels, 0, 1)  # every level active from the first step
-    cfg = dataclasses.replace(cfg, steps=steps + 5, warmup_steps=0, log_every=1, init_steps=0,
-                              levels=levels)
-    _, _, hist = fit_stage1(obs, guidance, "a bottle", cfg, seed=0)
+    R = dataclasses.replace
+    grid = R(cfg.field.grid, start_level=cfg.field.grid.levels, update_start=0, update_every=1)
+    cfg = R(cfg, field=R(cfg.field, grid=grid), optimiser=R(cfg.optimiser, steps=steps + 5),
+            init=R(cfg.init, steps=0), log_every=1)
+    hist = fit_stage1(obs, cfg, 0, guided).history
     t = [h["seconds"] for h in hist if h.get("step", -1) >= 0]
     return [b - a for a, b in zip(t[:-1], t[1:], strict=True)][5:]
 
@@ -73,7 +72,7 @@ def main() -> int:
         rec = ds.read(args.object, args.touches)
         obs = TactileObservations.from_touches(rec.touches, ds.sensor)
     cases = args.cases.split(",")
-    os.environ["TACTBENCH_TORCH_THREADS"] = str(args.threads)
+    os.environ[TORCH_THREADS_ENV] = str(args.threads)
     print(f"{args.object}: {len(obs)} touches, {len(obs.points)} contact pixels; "
           f"{args.threads} torch thread(s); load average {os.getloadavg()[0]:.2f}")
     fast = Stage1Config.profile("cpu-fast")
@@ -83,9 +82,9 @@ def main() -> int:
             print(f"step    tactile only: {statistics.median(t):.3f} s/step "
                   f"(min {min(t):.3f}, {len(t)} steps)")
         if "guided" in cases:
-            cfg = dataclasses.replace(fast, views=4, render_size=64, w_sds=1.0,
-                                      sds_grad_ratio=0.3)
-            t = step_times(obs, tiny_sd(), cfg, max(args.steps // 3, 5))
+            guidance = GuidanceConfig(backend="sd", start=0, views=ViewConfig(count=4, size=64))
+            t = step_times(obs, Guided(tiny_sd(), "a bottle", guidance), fast,
+                           max(args.steps // 3, 5))
             print(f"guided  + 4 views 64x64 normal maps + SDS (tiny SD): "
                   f"{statistics.median(t):.3f} s/step (min {min(t):.3f}, {len(t)} steps)")
     if "object" in cases:
@@ -96,8 +95,9 @@ def main() -> int:
         fit = mesh.metadata["stage1"]["seconds_fit"]
         print(f"object  tactile-only cpu-fast: {time.perf_counter() - start:.1f} s "
               f"({len(mesh.faces)} faces; fit {fit:.1f} s = "
-              f"{fit / (cfg.init_steps + cfg.steps):.3f} s/step over {cfg.init_steps} hull + "
-              f"{cfg.steps} steps, levels as scheduled); load average {os.getloadavg()[0]:.2f}")
+              f"{fit / (cfg.init.steps + cfg.optimiser.steps):.3f} s/step over {cfg.init.steps} "
+              f"hull + {cfg.optimiser.steps} steps, levels as scheduled); load average "
+              f"{os.getloadavg()[0]:.2f}")
     return 0
 
 

@@ -1,5 +1,12 @@
 """User-facing errors: one line that names the problem and the fix."""
 
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TypeVar
+
+T = TypeVar("T")
+
 
 class TactbenchError(Exception):
     """An error caused by the user's input or settings.
@@ -29,3 +36,10 @@ def short_reason(exc: BaseException, limit: int = 120, with_type: bool = False) 
     if with_type:
         line = f"{type(exc).__name__}: {line}"
     return line if len(line) <= limit else line[:limit - 3] + "..."
+
+
+def named(found: Mapping[str, T], name: str, what: str) -> T:
+    """``found[name]``, or a TactbenchError naming the known ``what`` (e.g. "stage-1 profile")."""
+    if name not in found:
+        raise TactbenchError(f"unknown {what} {name!r}; use one of: {', '.join(found) or 'none'}")
+    return found[name]

@@ -90,18 +90,7 @@ def simulate_object(
         )
     gel, rgb = render_touches(contacts.height, contacts.press_depth, sensor, config, calibration,
                               seed)
-    touches = TouchSet(
-        rgb=rgb,
-        height=contacts.height,
-        gel=gel,
-        depth=contacts.depth,
-        normal=contacts.normal,
-        mask=contacts.mask,
-        pose=contacts.pose,
-        press_depth=contacts.press_depth,
-        contact_area=contacts.contact_area,
-        contact_point=contacts.contact_point,
-    )
+    touches = TouchSet.from_contacts(contacts, rgb, gel)
     return ObjectRecord(
         object_id=spec.object_id,
         category=spec.category,

@@ -3,7 +3,7 @@
 All in torch (CPU, fp32), world frame in metres, SDF negative inside, outward normals +grad.
 """
 
-from reconstruct.geometry.bound import SceneBound, bound_from_points
+from reconstruct.geometry.bound import SceneBound, bound_from_points, uniform_in_bound
 from reconstruct.geometry.extract import extract_mesh, sample_grid
 from reconstruct.geometry.hash_grid import (
     PROFILES,
@@ -18,6 +18,7 @@ from reconstruct.geometry.sdf_field import (
     SmoothedNormals,
     get_sdf_profile,
 )
+from reconstruct.geometry.surface import sample_triangles, triangle_areas
 
 __all__ = [
     "PROFILES",
@@ -29,6 +30,9 @@ __all__ = [
     "SmoothedNormals",
     "SceneBound",
     "bound_from_points",
+    "sample_triangles",
+    "triangle_areas",
+    "uniform_in_bound",
     "extract_mesh",
     "get_grid_profile",
     "get_sdf_profile",

@@ -77,6 +77,12 @@ class SceneBound:
         return {"centre": [float(v) for v in self.centre], "radius": self.radius}
 
 
+def uniform_in_bound(bound: SceneBound, n: int, generator: torch.Generator) -> torch.Tensor:
+    """(n, 3) float32 points uniform in the bound cube (world metres), seeded by ``generator``."""
+    c = torch.tensor(bound.centre.tolist(), dtype=torch.float32)
+    return c + (torch.rand(n, 3, generator=generator) * 2 - 1) * bound.radius
+
+
 def bound_from_points(points: np.ndarray, margin: float = 1.5) -> SceneBound:
     """Bounding sphere of the touch (contact) points, enlarged by ``margin``.
 

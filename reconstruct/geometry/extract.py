@@ -61,25 +61,44 @@ def extract_mesh(
     that reach the cube's faces are left open there. ``largest_only`` keeps the connected
     component with the most faces.
     """
-    from skimage.measure import marching_cubes
-
     vol = sample_grid(sdf_fn, bound, resolution, chunk)
-    if not (vol.min() < level < vol.max()):
-        return trimesh.Trimesh()
-    res = vol.shape[0]
-    step = 2.0 * bound.radius / (res - 1)
-    verts, faces, _, _ = marching_cubes(vol, level=level, spacing=(step, step, step))
-    verts = verts.astype(np.float64) + (bound.centre - bound.radius)
-    mesh = trimesh.Trimesh(vertices=verts, faces=faces.astype(np.int64), process=True)
+    step = 2.0 * bound.radius / (vol.shape[0] - 1)
+    mesh = mesh_volume(vol, bound.centre - bound.radius, step, level)
     if len(mesh.faces) == 0:
-        return trimesh.Trimesh()
+        return mesh
     if _winding_inward(mesh, sdf_fn, step):
         mesh.invert()
-    if largest_only:
-        parts = mesh.split(only_watertight=False)
-        if len(parts) > 1:
-            mesh = max(parts, key=lambda m: len(m.faces))
-    return mesh
+    return keep_components(mesh, 1.0) if largest_only else mesh
+
+
+def mesh_volume(vol: np.ndarray, origin: np.ndarray | float, step: float, level: float = 0.0
+                ) -> trimesh.Trimesh:
+    """Marching cubes of a regular grid of SDF values ``vol`` (R, R, R), vertex (i, j, k) at
+    ``origin + step * (i, j, k)``; empty when the grid is not finite or has no crossing of
+    ``level``. skimage's "descent" winding: outward faces for a field negative inside."""
+    from skimage.measure import marching_cubes
+
+    if not (np.isfinite(vol).all() and vol.min() < level < vol.max()):
+        return trimesh.Trimesh()
+    verts, faces, _, _ = marching_cubes(vol, level=level, spacing=(step, step, step))
+    verts = verts.astype(np.float64) + origin
+    mesh = trimesh.Trimesh(vertices=verts, faces=faces.astype(np.int64), process=True)
+    return mesh if len(mesh.faces) else trimesh.Trimesh()
+
+
+def keep_components(mesh: trimesh.Trimesh, min_fraction: float) -> trimesh.Trimesh:
+    """``mesh`` without the connected components that have fewer faces than ``min_fraction`` x
+    the largest one's (1: the largest alone; 0: all)."""
+    if min_fraction <= 0 or len(mesh.faces) == 0:
+        return mesh
+    parts = mesh.split(only_watertight=False)
+    if len(parts) <= 1:
+        return mesh
+    if min_fraction >= 1:
+        return max(parts, key=lambda m: len(m.faces))
+    most = max(len(p.faces) for p in parts)
+    keep = [p for p in parts if len(p.faces) >= min_fraction * most]
+    return keep[0] if len(keep) == 1 else trimesh.util.concatenate(keep)
 
 
 def _winding_inward(

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from tactbench.errors import TactbenchError
+from tactbench.errors import TactbenchError, named
 
 PRIMES = (1, 2654435761, 805459861)
 
@@ -108,11 +108,7 @@ PROFILES: dict[str, HashGridConfig] = {
 
 def get_grid_profile(name: str) -> HashGridConfig:
     """The named HashGridConfig (``PROFILES``)."""
-    if name not in PROFILES:
-        raise TactbenchError(
-            f"unknown hash-grid profile {name!r}; pick one of {', '.join(sorted(PROFILES))}"
-        )
-    return PROFILES[name]
+    return named(PROFILES, name, "hash-grid profile")
 
 
 class HashEncoding(nn.Module):

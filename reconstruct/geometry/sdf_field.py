@@ -27,9 +27,9 @@ from torch import Tensor, nn
 
 from reconstruct.geometry.bound import SceneBound
 from reconstruct.geometry.hash_grid import PROFILES, HashEncoding, HashGridConfig
-from tactbench.errors import TactbenchError
+from tactbench.errors import TactbenchError, named
 
-NORMAL_MODES = ("finite-difference", "autograd")
+FIELD_NORMALS = ("finite-difference", "autograd")
 FD_SCHEDULES = ("progressive", "anneal")
 _TETRA = ((1.0, -1.0, -1.0), (-1.0, -1.0, 1.0), (-1.0, 1.0, -1.0), (1.0, 1.0, 1.0))
 
@@ -65,7 +65,7 @@ class SDFFieldConfig:
         checks = [
             (self.hidden >= 1 and self.layers >= 1, "hidden and layers must be >= 1"),
             (0.0 < self.sphere_radius < 1.0, "sphere_radius must be in (0, 1) (unit cube)"),
-            (self.normals in NORMAL_MODES, f"normals must be one of {NORMAL_MODES}"),
+            (self.normals in FIELD_NORMALS, f"normals must be one of {FIELD_NORMALS}"),
             (self.fd_points in (4, 6), "fd_points must be 4 or 6"),
             (self.fd_schedule in FD_SCHEDULES, f"fd_schedule must be one of {FD_SCHEDULES}"),
             (self.fd_eps_start > 0 and self.fd_eps_end > 0, "fd eps must be > 0"),
@@ -84,11 +84,7 @@ SDF_PROFILES: dict[str, SDFFieldConfig] = {
 
 def get_sdf_profile(name: str) -> SDFFieldConfig:
     """The named SDFFieldConfig (``SDF_PROFILES``)."""
-    if name not in SDF_PROFILES:
-        raise TactbenchError(
-            f"unknown SDF field profile {name!r}; pick one of {', '.join(sorted(SDF_PROFILES))}"
-        )
-    return SDF_PROFILES[name]
+    return named(SDF_PROFILES, name, "SDF field profile")
 
 
 class SDFField(nn.Module):

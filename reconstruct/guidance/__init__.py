@@ -15,13 +15,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from reconstruct.guidance.base import (
+from reconstruct.guidance.base import EpsModel, Guidance, GuidanceOutput
+from reconstruct.guidance.config import (
+    BACKENDS,
     CFG_FORMS,
     WEIGHTINGS,
-    EpsModel,
-    Guidance,
     GuidanceConfig,
-    GuidanceOutput,
+    SDSConfig,
+    ViewConfig,
 )
 from reconstruct.guidance.none import NoGuidance
 from reconstruct.guidance.sds import (
@@ -41,11 +42,9 @@ from reconstruct.guidance.stable_diffusion import (
 )
 from tactbench.errors import TactbenchError
 
-GUIDANCE_NAMES = ("none", "sd", "prior")
-
 __all__ = [
+    "BACKENDS",
     "CFG_FORMS",
-    "GUIDANCE_NAMES",
     "WEIGHTINGS",
     "EpsModel",
     "Guidance",
@@ -53,8 +52,11 @@ __all__ = [
     "GuidanceOutput",
     "NoGuidance",
     "SDComponents",
+    "SDSConfig",
     "StableDiffusionGuidance",
+    "ViewConfig",
     "anneal_fraction",
+    "build_guidance",
     "cfg",
     "load_sd_components",
     "make_guidance",
@@ -91,4 +93,14 @@ def make_guidance(name: str, **kwargs: Any) -> Guidance:
         from reconstruct.guidance.prior.guidance import PriorGuidance
 
         return PriorGuidance(**kwargs)
-    raise TactbenchError(f"unknown guidance {name!r}; use one of: {', '.join(GUIDANCE_NAMES)}")
+    raise TactbenchError(f"unknown guidance {name!r}; use one of: {', '.join(BACKENDS)}")
+
+
+def build_guidance(config: GuidanceConfig) -> Guidance:
+    """The backend that ``config`` names (its files, resolution and SDS schedule)."""
+    if config.backend == "sd":
+        return make_guidance("sd", sd_model=config.sd_model, resolution=config.sd_resolution,
+                             config=config.sds)
+    if config.backend == "prior":
+        return make_guidance("prior", weights=config.prior_weights, config=config.sds)
+    return make_guidance("none")

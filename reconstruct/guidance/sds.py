@@ -22,12 +22,13 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from reconstruct.guidance.base import CFG_FORMS, WEIGHTINGS, GuidanceConfig, GuidanceOutput
+from reconstruct.guidance.base import GuidanceOutput
+from reconstruct.guidance.config import CFG_FORMS, WEIGHTINGS, SDSConfig
 
 EpsFn = Callable[[Tensor, Tensor, Tensor], Tensor]
 
 
-def anneal_fraction(step: int, config: GuidanceConfig) -> float:
+def anneal_fraction(step: int, config: SDSConfig) -> float:
     """Progress of the linear annealing in [0, 1]: 0 up to ``anneal_start``, 1 after
     ``anneal_start + anneal_steps`` (1 from ``anneal_start`` when ``anneal_steps == 0``)."""
     if step < config.anneal_start:
@@ -38,7 +39,7 @@ def anneal_fraction(step: int, config: GuidanceConfig) -> float:
 
 
 def timestep_bounds(
-    step: int, config: GuidanceConfig, num_train_timesteps: int = 1000
+    step: int, config: SDSConfig, num_train_timesteps: int = 1000
 ) -> tuple[int, int]:
     """Inclusive integer timestep range ``(t_min, t_max)`` at optimisation ``step``.
 
@@ -139,7 +140,7 @@ def score_distillation(
     alphas_cumprod: Tensor,
     cond: Tensor,
     uncond: Tensor,
-    config: GuidanceConfig,
+    config: SDSConfig,
     step: int,
     generator: torch.Generator | None = None,
 ) -> GuidanceOutput:

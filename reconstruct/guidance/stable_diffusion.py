@@ -23,7 +23,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from reconstruct.guidance.base import GuidanceConfig, GuidanceOutput
+from reconstruct.guidance.base import GuidanceOutput
+from reconstruct.guidance.config import SDSConfig
 from reconstruct.guidance.sds import score_distillation
 from tactbench.errors import TactbenchError
 
@@ -139,7 +140,7 @@ class StableDiffusionGuidance:
     Args:
         model: local diffusers folder or hub id (the CLI's ``--sd-model``); may be None when
             ``components`` is given.
-        config: SDS settings (default: the paper's, :class:`GuidanceConfig`).
+        config: SDS settings (default: the paper's, :class:`SDSConfig`).
         device: default CUDA when available, else CPU.
         dtype: default float16 on CUDA, float32 elsewhere.
         resolution: side the normal maps are resized to before the VAE (paper: 512).
@@ -155,7 +156,7 @@ class StableDiffusionGuidance:
     def __init__(
         self,
         model: str | Path | None = None,
-        config: GuidanceConfig | None = None,
+        config: SDSConfig | None = None,
         *,
         device: torch.device | str | None = None,
         dtype: torch.dtype | None = None,
@@ -166,7 +167,7 @@ class StableDiffusionGuidance:
         components: SDComponents | None = None,
     ) -> None:
         require_diffusers()
-        self.config = config if config is not None else GuidanceConfig()
+        self.config = config if config is not None else SDSConfig()
         self.device = torch.device(
             device if device is not None else ("cuda" if torch.cuda.is_available() else "cpu")
         )

@@ -23,31 +23,29 @@ import trimesh
 
 from reconstruct.observations import TactileObservations
 from tactbench.dataset import TouchSet
+from tactbench.errors import named
 
 ProgressCallback = Callable[[float, str], None]
 """``progress(fraction in [0, 1], one-line message)``; may be called any number of times."""
 
 C = TypeVar("C", bound="MethodConfig")
+PROFILE_NAMES = ("cpu-fast", "paper")
+"""The profiles every method has."""
 
 
 @dataclasses.dataclass(frozen=True)
 class MethodConfig:
     """Base of method configs: frozen, documented defaults, named profiles."""
 
-    PROFILE_NAMES: ClassVar[tuple[str, ...]] = ("cpu-fast", "paper")
-
     @classmethod
     def profiles(cls: type[C]) -> dict[str, C]:
         """Named configurations; the default maps both profiles to the defaults."""
-        return {name: cls() for name in cls.PROFILE_NAMES}
+        return {name: cls() for name in PROFILE_NAMES}
 
     @classmethod
     def profile(cls: type[C], name: str) -> C:
-        """The configuration called ``name`` (KeyError names the known ones)."""
-        found = cls.profiles()
-        if name not in found:
-            raise KeyError(f"{cls.__name__} has no profile {name!r}; known: {', '.join(found)}")
-        return found[name]
+        """The configuration called ``name`` (TactbenchError names the known ones)."""
+        return named(cls.profiles(), name, f"{cls.__name__} profile")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -87,8 +85,13 @@ class BaseMethod:
 
     @staticmethod
     def report(progress: ProgressCallback | None, fraction: float, message: str) -> None:
-        if progress is not None:
-            progress(float(min(max(fraction, 0.0), 1.0)), message)
+        report(progress, fraction, message)
+
+
+def report(progress: ProgressCallback | None, fraction: float, message: str) -> None:
+    """Call ``progress`` (if any) with ``fraction`` clipped to [0, 1]."""
+    if progress is not None:
+        progress(float(min(max(fraction, 0.0), 1.0)), message)
 
 
 def add_note(mesh: trimesh.Trimesh, note: str) -> trimesh.Trimesh:

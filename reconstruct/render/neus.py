@@ -44,7 +44,7 @@ import torch.nn.functional as F  # noqa: N812 - the usual alias
 from torch import Tensor
 
 from reconstruct.render.rays import Rays
-from tactbench.errors import TactbenchError
+from tactbench.errors import TactbenchError, named
 
 
 class SDFLike(Protocol):
@@ -59,7 +59,7 @@ class SDFLike(Protocol):
         ...
 
 
-NORMAL_MODES = ("composite", "surface")
+RENDER_NORMALS = ("composite", "surface")
 _U_MAX = 30.0  # |s * sdf| beyond which sigmoid is saturated (clamped: no denormal gradients)
 
 
@@ -111,9 +111,9 @@ class NeuSConfig:
                 f"band widths must satisfy 0 < band_min <= band_max, got "
                 f"{self.band_min}, {self.band_max}"
             )
-        if self.normals not in NORMAL_MODES:
+        if self.normals not in RENDER_NORMALS:
             raise TactbenchError(
-                f"unknown normals mode {self.normals!r}; choose one of: {', '.join(NORMAL_MODES)}"
+                f"unknown normals mode {self.normals!r}; choose one of: {', '.join(RENDER_NORMALS)}"
             )
         if min(self.trace_max_step, self.hit_tol, self.band_sharpness, self.band_behind) <= 0:
             raise TactbenchError(
@@ -131,11 +131,7 @@ PROFILES: dict[str, NeuSConfig] = {
 
 def get_profile(name: str) -> NeuSConfig:
     """The named NeuSConfig profile ("paper" or "cpu-fast")."""
-    if name not in PROFILES:
-        raise TactbenchError(
-            f"unknown NeuS profile {name!r}; choose one of: {', '.join(PROFILES)}"
-        )
-    return PROFILES[name]
+    return named(PROFILES, name, "NeuS profile")
 
 
 def inv_s_from_variance(variance: Tensor, radius: float) -> Tensor:
@@ -241,6 +237,26 @@ def _refine_hits(t_hit: Tensor, idx: Tensor, t_edges: Tensor, f: Tensor) -> Tens
     return out
 
 
+def _sharpness(inv_s: Tensor | float, radius: float) -> Tensor:
+    """``inv_s`` as a 0-d tensor, checked (with the radius) to be positive."""
+    s = torch.as_tensor(inv_s, dtype=torch.float32)
+    if s.numel() != 1 or not bool(s.detach() > 0):
+        raise TactbenchError(f"inv_s must be one positive number (1/metres), got {inv_s}")
+    if not radius > 0:
+        raise TactbenchError(f"render radius must be a positive number of metres, got {radius}")
+    return s.reshape(())
+
+
+def _section_weights(u: Tensor) -> Tensor:
+    """NeuS weights (M, S) of the sections between samples of ``u = s * sdf`` (M, S+1):
+    discrete opacity from the logistic CDF, times the exclusive transmittance."""
+    log_phi = F.logsigmoid(u.clamp(-_U_MAX, _U_MAX))
+    log_keep = (log_phi[:, 1:] - log_phi[:, :-1]).clamp(max=0.0)  # log(1 - alpha)
+    alpha = -torch.expm1(log_keep)
+    log_t = torch.cumsum(log_keep, dim=1) - log_keep  # exclusive: log transmittance
+    return alpha * torch.exp(log_t.clamp(min=-2 * _U_MAX))
+
+
 def render_rays(
     field: SDFLike,
     rays: Rays,
@@ -266,12 +282,7 @@ def render_rays(
       ray_index (M,) which rays were sampled, points (M,S+1,3) their sample points (no grad;
       e.g. for an eikonal term), sdf_samples (M,S+1) sdf there (with grad), weights (M,S).
     """
-    s = torch.as_tensor(inv_s, dtype=torch.float32)
-    if s.numel() != 1 or not bool(s.detach() > 0):
-        raise TactbenchError(f"inv_s must be one positive number (1/metres), got {inv_s}")
-    if not radius > 0:
-        raise TactbenchError(f"render radius must be a positive number of metres, got {radius}")
-    s = s.reshape(())
+    s = _sharpness(inv_s, radius)
     n, samples = len(rays), config.band_samples
     t_hit, centre, f_min = sphere_trace(field, rays, config, radius)
     h = float((config.band_sharpness / s.detach()).clamp(config.band_min * radius,
@@ -293,11 +304,7 @@ def render_rays(
     else:
         f = field.sdf(pts.reshape(-1, 3)).reshape(m, samples + 1)
     u = s * f
-    log_phi = F.logsigmoid(u.clamp(-_U_MAX, _U_MAX))
-    log_keep = (log_phi[:, 1:] - log_phi[:, :-1]).clamp(max=0.0)  # log(1 - alpha)
-    alpha = -torch.expm1(log_keep)
-    log_t = torch.cumsum(log_keep, dim=1) - log_keep  # exclusive: log transmittance
-    w = alpha * torch.exp(log_t.clamp(min=-2 * _U_MAX))
+    w = _section_weights(u)
     frac = _section_fraction(u[:, :-1], u[:, 1:])
     t_rep = t_edges[:, :-1] + frac * (t_edges[:, 1:] - t_edges[:, :-1])
     w_sum = w.sum(1)

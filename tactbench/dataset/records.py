@@ -106,6 +106,20 @@ class TouchSet:
         """(H, W): image rows and columns."""
         return int(self.rgb.shape[1]), int(self.rgb.shape[2])
 
+    @classmethod
+    def from_contacts(cls, contacts: Any, rgb: np.ndarray | None = None,
+                      gel: np.ndarray | None = None) -> TouchSet:
+        """The touches of a :class:`~tactbench.contact.Contacts` with their images ``rgb``
+        (K, H, W, 3) uint8 and gel maps ``gel`` (K, H, W) metres; None: black images and the
+        object's height maps (geometry-only tests and tools)."""
+        c = contacts
+        if rgb is None:
+            rgb = np.zeros((*c.height.shape, 3), np.uint8)
+        return cls(rgb=rgb, height=c.height, gel=c.height if gel is None else gel,
+                   depth=c.depth, normal=c.normal, mask=c.mask, pose=c.pose,
+                   press_depth=c.press_depth, contact_area=c.contact_area,
+                   contact_point=c.contact_point)
+
     def head(self, k: int) -> TouchSet:
         """The first ``k`` touches (all of them when k >= len); k must be >= 0."""
         if k < 0:

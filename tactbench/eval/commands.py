@@ -43,12 +43,15 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--points", type=int, default=2048, help="surface samples per mesh")
     p.add_argument("--tau", type=float, default=0.01, help="F-score threshold (normalised)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a method config field, e.g. guidance=sd, sd_model=DIR, "
-                        "stage1.steps=300 (repeatable)")
-    p.add_argument("--guidance", "--prior", dest="guidance", default=None,
-                   help="touchanything: prior | sd | none (shorthand for --set guidance=...)")
+                   help="override a method config field, e.g. stage1.optimiser.steps=300, "
+                        "guidance.sds.guidance_scale=3, guidance.sds=paper (a preset); "
+                        "repeatable")
+    p.add_argument("--guidance", default=None, choices=("prior", "sd", "none"),
+                   help="touchanything: the guidance backend (shorthand for --set "
+                        "guidance.backend=...; with sd and --profile cpu-fast also "
+                        "guidance.sds=cpu-fast, Stable Diffusion's CPU schedule)")
     p.add_argument("--sd-model", default=None, help="touchanything: local Stable Diffusion "
-                   "folder (shorthand for --set sd_model=DIR)")
+                   "folder (shorthand for --set guidance.sd_model=DIR)")
     p.add_argument("--no-figure", action="store_true", help="skip the figure")
     p.add_argument("--quiet", action="store_true", help="no per-object progress lines")
     p.set_defaults(func=cmd_eval)
@@ -119,9 +122,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     metric = MetricConfig(n_points=args.points, fscore_tau=args.tau)
     out = writable_folder(Path(args.out), "--out")
     remove_stale_temporaries(out)
+    overrides = _overrides(args.set, args.guidance, args.sd_model, args.profile)
     all_jobs, todo, info = runner.plan(args.data, methods, touches, args.profile, args.seed,
                                        str(out), metric, args.perception, _names(args.objects),
-                                       _overrides(args.set, args.guidance, args.sd_model))
+                                       overrides)
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     for t in info["short_touches"]:
         log(f"note: some objects have fewer than {t} touches stored; they use all they have")
@@ -222,13 +226,17 @@ def cmd_methods(args: argparse.Namespace) -> int:
     return 0
 
 
-def _overrides(items: list[str], guidance: str | None = None,
-               sd_model: str | None = None) -> tuple[tuple[str, str], ...]:
+def _overrides(items: list[str], guidance: str | None = None, sd_model: str | None = None,
+               profile: str = "cpu-fast") -> tuple[tuple[str, str], ...]:
     """``--set KEY=VALUE`` pairs (plus the --guidance/--sd-model shorthands)."""
-    pairs = [(k, v) for k, v in (("guidance", guidance), ("sd_model", sd_model)) if v]
+    pairs = [(k, v) for k, v in (("guidance.backend", guidance),
+                                 ("guidance.sd_model", sd_model)) if v]
+    if guidance == "sd" and profile == "cpu-fast":
+        pairs.append(("guidance.sds", "cpu-fast"))
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
-            raise TactbenchError(f"--set {item!r} is not KEY=VALUE; e.g. --set sd_model=/models/sd")
+            raise TactbenchError(f"--set {item!r} is not KEY=VALUE; e.g. "
+                                 "--set guidance.sd_model=/models/sd")
         pairs.append((key.strip(), value))
     return tuple(pairs)

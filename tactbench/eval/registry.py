@@ -199,8 +199,7 @@ def _replace_path(obj: Any, path: list[str], value: Any, text: str, key: str) ->
     if len(path) > 1:
         value = _replace_path(current, path[1:], value, text, key)
     elif dataclasses.is_dataclass(current):
-        raise TactbenchError(f"--set {key}: {path[0]!r} is a group of settings; set one of "
-                             f"{', '.join(f'{key}.{k}' for k in setting_keys(current)[:8])}")
+        value = _preset(current, value, text, key)
     else:
         value = _coerce(value, text, _field_type(type(obj), path[0]), key)
     try:
@@ -209,6 +208,17 @@ def _replace_path(obj: Any, path: list[str], value: Any, text: str, key: str) ->
         raise
     except (TypeError, ValueError) as exc:
         raise TactbenchError(f"--set {key}={text}: {exc}") from None
+
+
+def _preset(group: Any, value: Any, text: str, key: str) -> Any:
+    """The named preset ``text`` of a group of settings whose class has ``presets()``."""
+    presets = getattr(type(group), "presets", None)
+    found = presets() if callable(presets) else {}
+    if isinstance(value, str) and value in found:
+        return found[value]
+    names = f"a preset ({', '.join(found)}) or " if found else ""
+    raise TactbenchError(f"--set {key}={text}: {key!r} is a group of settings; set {names}one "
+                         f"of {', '.join(f'{key}.{k}' for k in setting_keys(group)[:8])}")
 
 
 def _field_type(cls: type, name: str) -> Any:

@@ -191,6 +191,39 @@ def _solve_with_prior(stack: np.ndarray, prior: np.ndarray, strength: float,
     return np.linalg.solve(lhs, rhs + strength * (smooth @ prior)), flat[:, -1]
 
 
+def _press_samples(images: Sequence[np.ndarray], bg: np.ndarray, bg_f: np.ndarray,
+                   circles: Sequence[tuple[float, float, float]] | None, radius_px: float,
+                   edge_margin_px: float, bins: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(bin index, x, y, colour difference) of the usable contact pixels of every press."""
+    parts = []
+    for k, img in enumerate(images):
+        img = np.asarray(img)
+        if img.shape != bg.shape:
+            raise TactbenchError(f"press image {k} is {img.shape}, background is {bg.shape}; "
+                                 "use frames of one sensor")
+        try:
+            circle = circles[k] if circles is not None else find_contact_circle(img, bg)
+        except TactbenchError as err:
+            raise TactbenchError(f"press image {k}: {err}") from None
+        parts.append(_samples(img, bg_f, circle, radius_px, edge_margin_px, bins))
+    idx = np.concatenate([p[0] for p in parts])
+    if idx.size < 100:
+        raise TactbenchError(f"only {idx.size} contact pixels in {len(images)} images; press "
+                             "deeper or give more images")
+    x = np.concatenate([p[1] for p in parts]).astype(np.float64)
+    y = np.concatenate([p[2] for p in parts]).astype(np.float64)
+    return idx, x, y, np.concatenate([p[3] for p in parts])
+
+
+def _fill_nearest(coef: np.ndarray, filled: np.ndarray, bins: int) -> np.ndarray:
+    """Unfitted bins copy their nearest fitted bin (periodic along direction: tiled thrice)."""
+    tiled = np.tile(~filled.reshape(bins, bins), (1, 3))
+    _, (ii, jj) = ndimage.distance_transform_edt(tiled, return_indices=True)
+    src = ii[:, bins:2 * bins] * bins + jj[:, bins:2 * bins] % bins
+    return coef[src.ravel()]
+
+
 def fit_calibration(images: Sequence[np.ndarray], background: np.ndarray, ball_radius_m: float,
                     sensor: SensorSpec, bins: int = 120, *,
                     circles: Sequence[tuple[float, float, float]] | None = None,
@@ -225,24 +258,8 @@ def fit_calibration(images: Sequence[np.ndarray], background: np.ndarray, ball_r
     if background_sigma_px > 0:
         bg_f = cv2.GaussianBlur(bg_f, (0, 0), background_sigma_px)
     radius_px = ball_radius_m / sensor.pixel_size
-    parts = []
-    for k, img in enumerate(images):
-        img = np.asarray(img)
-        if img.shape != bg.shape:
-            raise TactbenchError(f"press image {k} is {img.shape}, background is {bg.shape}; "
-                                 "use frames of one sensor")
-        try:
-            circle = circles[k] if circles is not None else find_contact_circle(img, bg)
-        except TactbenchError as err:
-            raise TactbenchError(f"press image {k}: {err}") from None
-        parts.append(_samples(img, bg_f, circle, radius_px, edge_margin_px, bins))
-    idx = np.concatenate([p[0] for p in parts])
-    if idx.size < 100:
-        raise TactbenchError(f"only {idx.size} contact pixels in {len(images)} images; press "
-                             "deeper or give more images")
-    x = np.concatenate([p[1] for p in parts]).astype(np.float64)
-    y = np.concatenate([p[2] for p in parts]).astype(np.float64)
-    values = np.concatenate([p[3] for p in parts])
+    idx, x, y, values = _press_samples(images, bg, bg_f, circles, radius_px, edge_margin_px,
+                                       bins)
     # Centred, scaled coordinates keep the normal equations well conditioned.
     s = 0.5 * max(rows, cols)
     u, v = (x - 0.5 * cols) / s, (y - 0.5 * rows) / s
@@ -263,11 +280,8 @@ def fit_calibration(images: Sequence[np.ndarray], background: np.ndarray, ball_r
             filled = count >= prior_samples
     if not filled.any():
         raise TactbenchError("no calibration bin could be fitted; give more press images")
-    if not filled.all():  # nearest fitted bin, periodic along direction (tile three times)
-        tiled = np.tile(~filled.reshape(bins, bins), (1, 3))
-        _, (ii, jj) = ndimage.distance_transform_edt(tiled, return_indices=True)
-        src = ii[:, bins:2 * bins] * bins + jj[:, bins:2 * bins] % bins
-        coef = coef[src.ravel()]
+    if not filled.all():
+        coef = _fill_nearest(coef, filled, bins)
 
     pred = np.einsum("nk,nkc->nc", basis, coef[idx])
     rmse = float(np.sqrt(np.mean((pred - values) ** 2)))

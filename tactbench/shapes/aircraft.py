@@ -183,6 +183,47 @@ def _nacelle(rn: float, ln: float) -> trimesh.Trimesh:
     return mesh.apply_transform(Y_TO_Z)
 
 
+def _engines(p: AirplaneParams, b: float, cr: float, z_wing: float, y_wing: float,
+             t_wing: float) -> list[trimesh.Trimesh]:
+    """Nacelles and pylons under the wing (half span b, root chord cr, root at y/z_wing)."""
+    L, R = p.length, p.radius * p.length
+    parts = []
+    rn, ln = 0.42 * R, 0.16 * L
+    for frac in (0.34,) if p.engines == 2 else (0.3, 0.6):
+        for side in (-1.0, 1.0):
+            d = frac * b
+            c = cr * (1.0 - (1.0 - p.taper) * frac)
+            z_le = z_wing - d * np.tan(np.radians(p.sweep))
+            y_w = y_wing + d * np.tan(np.radians(p.dihedral))
+            yc = y_w - 0.5 * t_wing * c - 1.15 * rn
+            nac = _nacelle(rn, ln).apply_translation([side * d, yc, z_le - 0.45 * ln])
+            z0, z1 = z_le - 0.4 * c, z_le + 0.3 * ln
+            pylon = box(
+                (0.22 * rn, y_w - yc, z1 - z0), [side * d, 0.5 * (yc + y_w), 0.5 * (z0 + z1)]
+            )
+            parts += [nac, pylon]
+    return parts
+
+
+def _propeller(p: AirplaneParams) -> list[trimesh.Trimesh]:
+    """The nose propeller's blades (one bar for two blades)."""
+    L, R = p.length, p.radius * p.length
+    parts = []
+    rp = 1.9 * R
+    for k in range(p.blades):
+        blade = box(
+            (0.2 * R, 2 * rp if p.blades == 2 else rp, 0.06 * R),
+            [0.0, 0.0 if p.blades == 2 else rp / 2, 0.0],
+        )
+        rot = tf.rotation_matrix(2 * np.pi * k / p.blades + 0.3, [0.0, 0.0, 1.0])
+        pitch = tf.rotation_matrix(np.radians(20.0), [0.0, 1.0, 0.0])
+        blade.apply_transform(tf.translation_matrix([0.0, 0.0, L + 0.22 * R]) @ rot @ pitch)
+        parts.append(blade)
+        if p.blades == 2:
+            break
+    return parts
+
+
 def build_airplane(p: AirplaneParams) -> trimesh.Trimesh:
     """Airplane solid: nose at +z, wings along x, fin up along +y (cm)."""
     L, R = p.length, p.radius * p.length
@@ -222,33 +263,9 @@ def build_airplane(p: AirplaneParams) -> trimesh.Trimesh:
         parts.append(_surface(bs, root=root, thickness=0.09, **stab))
 
     if p.engines:
-        rn, ln = 0.42 * R, 0.16 * L
-        for frac in (0.34,) if p.engines == 2 else (0.3, 0.6):
-            for side in (-1.0, 1.0):
-                d = frac * b
-                c = cr * (1.0 - (1.0 - p.taper) * frac)
-                z_le = z_wing - d * np.tan(np.radians(p.sweep))
-                y_w = y_wing + d * np.tan(np.radians(p.dihedral))
-                yc = y_w - 0.5 * t_wing * c - 1.15 * rn
-                nac = _nacelle(rn, ln).apply_translation([side * d, yc, z_le - 0.45 * ln])
-                z0, z1 = z_le - 0.4 * c, z_le + 0.3 * ln
-                pylon = box(
-                    (0.22 * rn, y_w - yc, z1 - z0), [side * d, 0.5 * (yc + y_w), 0.5 * (z0 + z1)]
-                )
-                parts += [nac, pylon]
+        parts += _engines(p, b, cr, z_wing, y_wing, t_wing)
     if p.blades:
-        rp = 1.9 * R
-        for k in range(p.blades):
-            blade = box(
-                (0.2 * R, 2 * rp if p.blades == 2 else rp, 0.06 * R),
-                [0.0, 0.0 if p.blades == 2 else rp / 2, 0.0],
-            )
-            rot = tf.rotation_matrix(2 * np.pi * k / p.blades + 0.3, [0.0, 0.0, 1.0])
-            pitch = tf.rotation_matrix(np.radians(20.0), [0.0, 1.0, 0.0])
-            blade.apply_transform(tf.translation_matrix([0.0, 0.0, L + 0.22 * R]) @ rot @ pitch)
-            parts.append(blade)
-            if p.blades == 2:
-                break
+        parts += _propeller(p)
     if p.struts:
         for side in (-1.0, 1.0):
             d = 0.45 * b

@@ -36,11 +36,7 @@ def make_record(object_id: str, touches: int = 8, seed: int = 0) -> ObjectRecord
     norm = normalised(build())
     world = trimesh.Trimesh(norm.vertices * SCALE, norm.faces, process=False)
     c = simulate_contacts(world, np.zeros(3), TINY, ContactConfig(touches=touches), seed=seed)
-    k = len(c)
-    ts = TouchSet(rgb=np.zeros((k, TINY.rows, TINY.cols, 3), np.uint8), height=c.height,
-                  gel=c.height, depth=c.depth, normal=c.normal, mask=c.mask, pose=c.pose,
-                  press_depth=c.press_depth, contact_area=c.contact_area,
-                  contact_point=c.contact_point)
+    ts = TouchSet.from_contacts(c)
     return ObjectRecord(object_id=object_id, category=category, prompt=f"a {category}",
                         source=f"trimesh:{object_id}", seed=seed, scale=SCALE,
                         vertices=norm.vertices, faces=norm.faces, touches=ts)

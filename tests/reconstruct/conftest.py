@@ -16,11 +16,7 @@ RADIUS = 0.06
 
 def touches_of(mesh: trimesh.Trimesh, k: int, seed: int = 0) -> TouchSet:
     c = simulate_contacts(mesh, np.zeros(3), TINY, ContactConfig(touches=k), seed=seed)
-    n = len(c)
-    return TouchSet(rgb=np.zeros((n, TINY.rows, TINY.cols, 3), np.uint8), height=c.height,
-                    gel=c.height, depth=c.depth, normal=c.normal, mask=c.mask, pose=c.pose,
-                    press_depth=c.press_depth, contact_area=c.contact_area,
-                    contact_point=c.contact_point)
+    return TouchSet.from_contacts(c)
 
 
 @pytest.fixture(scope="session")

@@ -11,9 +11,10 @@ from analytic_touches import SENSOR, TrueSphere, sphere_touches
 
 from reconstruct import losses
 from reconstruct.geometry import bound_from_points
-from reconstruct.methods.stage1 import Stage1Config, tactile_losses
-from reconstruct.methods.stage1_data import TactileData
 from reconstruct.observations import TactileObservations
+from reconstruct.stage1 import LossWeights, SamplerConfig, Stage1Config
+from reconstruct.stage1.sampler import TactileData
+from reconstruct.stage1.tactile_loss import tactile_losses
 
 R = 0.05
 CENTRE = (0.01, -0.02, 0.03)
@@ -24,12 +25,12 @@ def obs() -> TactileObservations:
     return TactileObservations.from_touches(sphere_touches(R, CENTRE, k=12), SENSOR.to_dict())
 
 
-def _terms(obs, sphere, seed=0, **cfg):
-    config = Stage1Config(rays=4096, normal_rays=1024, free_points=4096, **cfg)
-    data = TactileData.from_observations(obs, config.band_out, config.free_depth,
-                                         config.free_clearance)
+def _terms(obs, sphere, seed=0, kind="l1", **cfg):
+    config = Stage1Config(sampler=SamplerConfig(rays=4096, normal_rays=1024, free_points=4096,
+                                                **cfg), losses=LossWeights(kind=kind))
+    data = TactileData.from_observations(obs, config.sampler)
     g = torch.Generator().manual_seed(seed)
-    batch = data.sample(config.rays, config.free_points, config.band_in, config.band_out, g)
+    batch = data.sample(config.sampler, g)
     bound = bound_from_points(obs.points)
     eik = bound.from_unit(torch.rand(512, 3, generator=g) * 2 - 1).float()
     variance = torch.tensor(1.2)  # s = exp(12) / radius: a sharp NeuS surface
@@ -46,7 +47,7 @@ def test_the_touches_are_exact(obs):
 
 @pytest.mark.parametrize("kind", ["l1", "l2"])
 def test_losses_vanish_for_the_true_sdf(obs, kind):
-    terms, batch = _terms(obs, TrueSphere(R, CENTRE), sdf_kind=kind)
+    terms, batch = _terms(obs, TrueSphere(R, CENTRE), kind=kind)
     for name in ("sdf", "band", "free", "normal", "eikonal"):
         assert float(terms[name]) < 1e-6, (name, float(terms[name]))
     # the samples do probe the bands and the sensors' volume

@@ -14,7 +14,8 @@ import torch
 import torch.nn.functional as F  # noqa: N812 - the usual alias
 from torch import Tensor
 
-from reconstruct.guidance.base import GuidanceConfig, GuidanceOutput
+from reconstruct.guidance.base import GuidanceOutput
+from reconstruct.guidance.config import SDSConfig
 from reconstruct.guidance.prior.model import PriorModel, load_prior
 from reconstruct.guidance.sds import score_distillation
 
@@ -32,11 +33,11 @@ class PriorGuidance:
     name = "prior"
 
     def __init__(self, weights: str | os.PathLike | None = None,
-                 config: GuidanceConfig | None = None, model: PriorModel | None = None) -> None:
+                 config: SDSConfig | None = None, model: PriorModel | None = None) -> None:
         """weights: a ``prior.pt`` (default: the shipped one); model: a ready model instead."""
         self.model = model.eval() if model is not None else load_prior(weights)
         self.model.requires_grad_(False)
-        self.config = config or GuidanceConfig.profile("cpu-fast")
+        self.config = config or SDSConfig.preset("cpu-fast")
         self._cond: dict[str, Tensor] = {}
 
     def embedding(self, prompt: str) -> Tensor:

@@ -16,6 +16,7 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
+from reconstruct.geometry.surface import sample_triangles
 from reconstruct.methods.touchsdf.config import CODE_VERSION, SampleConfig
 from tactbench.errors import TactbenchError
 from tactbench.shapes import make_shape, train_seeds
@@ -41,14 +42,7 @@ def training_seeds(n_shapes: int) -> list[int]:
 def sample_surface(mesh: trimesh.Trimesh, n: int, rng: np.random.Generator
                    ) -> tuple[np.ndarray, np.ndarray]:
     """``n`` area-weighted surface points (n,3) and their face normals (n,3), float64."""
-    tri = np.asarray(mesh.triangles, dtype=np.float64)
-    area = np.asarray(mesh.area_faces, dtype=np.float64)
-    face = rng.choice(len(tri), size=n, p=area / area.sum())
-    u, v = rng.random(n), rng.random(n)
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    t = tri[face]
-    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    pts, face = sample_triangles(np.asarray(mesh.triangles, dtype=np.float64), n, rng)
     return pts, np.asarray(mesh.face_normals, dtype=np.float64)[face]
 
 

@@ -7,8 +7,8 @@ import torch
 import trimesh
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
-from skimage.measure import marching_cubes
 
+from reconstruct.geometry.extract import keep_components, mesh_volume
 from reconstruct.methods.touchsdf.data import sample_surface
 from reconstruct.methods.touchsdf.model import Decoder
 
@@ -42,19 +42,8 @@ def grid_mesh(vol: np.ndarray, extent: float = EXTENT, min_component: float = 0.
     than ``min_component`` x the largest one's are dropped (the decoder's floaters); 0 keeps
     everything, 1 only the largest.
     """
-    if not (np.isfinite(vol).all() and vol.min() < 0 < vol.max()):
-        return trimesh.Trimesh()
-    step = 2 * extent / (vol.shape[0] - 1)
-    # skimage's default "descent" winding gives outward faces for a field negative inside
-    verts, faces, _, _ = marching_cubes(vol, level=0.0, spacing=(step,) * 3)
-    mesh = trimesh.Trimesh(verts - extent, faces, process=True)
-    if min_component > 0 and len(mesh.faces):
-        parts = mesh.split(only_watertight=False)
-        if len(parts) > 1:
-            most = max(len(p.faces) for p in parts)
-            keep = [p for p in parts if len(p.faces) >= min_component * most]
-            mesh = keep[0] if len(keep) == 1 else trimesh.util.concatenate(keep)
-    return mesh
+    mesh = mesh_volume(vol, -extent, 2 * extent / (vol.shape[0] - 1))
+    return keep_components(mesh, min_component)
 
 
 def decode_mesh(decoder: Decoder, code: np.ndarray | torch.Tensor, resolution: int = 96,

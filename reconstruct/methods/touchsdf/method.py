@@ -13,8 +13,9 @@ from reconstruct.methods.hull import convex_hull
 from reconstruct.methods.touchsdf.config import TouchSDFConfig
 from reconstruct.methods.touchsdf.fit import fit_code
 from reconstruct.methods.touchsdf.mesh import decode_mesh
-from reconstruct.methods.touchsdf.model import TrainedModel, load_model, torch_threads, weights_dir
+from reconstruct.methods.touchsdf.model import TrainedModel, load_model, weights_dir
 from reconstruct.observations import TactileObservations
+from reconstruct.threads import torch_threads
 from tactbench.errors import TactbenchError
 
 

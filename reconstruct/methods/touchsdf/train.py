@@ -23,7 +23,8 @@ import torch
 from reconstruct.methods.touchsdf.config import CODE_VERSION, TrainConfig
 from reconstruct.methods.touchsdf.data import category_samples, training_seeds
 from reconstruct.methods.touchsdf.mesh import decode_mesh, emd_meshes
-from reconstruct.methods.touchsdf.model import Decoder, save_model, torch_threads, weights_dir
+from reconstruct.methods.touchsdf.model import Decoder, save_model, weights_dir
+from reconstruct.threads import torch_threads
 from tactbench.errors import TactbenchError
 from tactbench.shapes import CATEGORIES, make_shape
 

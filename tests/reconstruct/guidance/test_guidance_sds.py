@@ -11,8 +11,8 @@ import torch.nn.functional as F
 
 from reconstruct.guidance import (
     Guidance,
-    GuidanceConfig,
     NoGuidance,
+    SDSConfig,
     anneal_fraction,
     cfg,
     make_guidance,
@@ -25,7 +25,7 @@ from reconstruct.guidance import (
 )
 from tactbench.errors import TactbenchError
 
-PAPER = GuidanceConfig()
+PAPER = SDSConfig()
 
 
 def test_paper_defaults_and_profiles() -> None:
@@ -33,12 +33,12 @@ def test_paper_defaults_and_profiles() -> None:
                                                                       "fantasia3d")
     assert PAPER.min_step == (0.05, 0.02) and PAPER.max_step == (0.50, 0.20)
     assert PAPER.anneal_steps == 6000
-    assert GuidanceConfig.profile("paper") == PAPER
-    stage2 = GuidanceConfig.profile("paper-stage2")
+    assert SDSConfig.preset("paper") == PAPER
+    stage2 = SDSConfig.preset("paper-stage2")
     assert timestep_bounds(0, stage2) == timestep_bounds(10**6, stage2) == (20, 500)
-    assert set(GuidanceConfig.profiles()) >= {"cpu-fast", "paper"}
+    assert set(SDSConfig.presets()) >= {"cpu-fast", "paper"}
     with pytest.raises(TactbenchError, match="cpu-fast"):
-        GuidanceConfig.profile("fast")
+        SDSConfig.preset("fast")
 
 
 @pytest.mark.parametrize(
@@ -54,7 +54,7 @@ def test_paper_defaults_and_profiles() -> None:
 )
 def test_config_rejects_bad_values_in_one_line(kwargs: dict, word: str) -> None:
     with pytest.raises(TactbenchError, match=word) as info:
-        GuidanceConfig(**kwargs)
+        SDSConfig(**kwargs)
     assert "\n" not in str(info.value)
 
 
@@ -73,7 +73,7 @@ def test_annealing_endpoints_and_midpoint() -> None:
     assert timestep_bounds(0, instant) == (20, 200)
     # other schedule lengths scale; t_max never reaches num_train_timesteps
     assert timestep_bounds(0, PAPER, num_train_timesteps=100) == (5, 50)
-    full = GuidanceConfig(min_step=(0.0, 0.0), max_step=(1.0, 1.0))
+    full = SDSConfig(min_step=(0.0, 0.0), max_step=(1.0, 1.0))
     assert timestep_bounds(0, full) == (0, 999)
 
 
@@ -148,7 +148,7 @@ def test_score_distillation_generic_step_matches_formula() -> None:
         seen.update(x_t=x_t.clone(), t=t.clone())
         return 0.5 * x_t + c.view(-1, 1, 1, 1)  # cond is a class-id-like scalar per sample
 
-    config = GuidanceConfig(guidance_scale=3.0, weighting="sds", loss_scale=2.0)
+    config = SDSConfig(guidance_scale=3.0, weighting="sds", loss_scale=2.0)
     z = torch.randn(4, 2, 3, 3, generator=torch.Generator().manual_seed(5)).requires_grad_()
     cond, uncond = torch.tensor([1.0]), torch.tensor([-1.0])
     out = score_distillation(z, eps_model, alphas, cond, uncond, config, step=0,

@@ -10,7 +10,7 @@ import torch
 
 from reconstruct.guidance import (
     Guidance,
-    GuidanceConfig,
+    SDSConfig,
     StableDiffusionGuidance,
     load_sd_components,
     make_guidance,
@@ -99,7 +99,7 @@ def test_guidance_scale_acts_linearly_as_cfg_says(make_tiny_sd) -> None:
     grads = {}
     for form, s in [("threestudio", 0.0), ("threestudio", 1.0), ("threestudio", 35.0),
                     ("standard", 1.0), ("standard", 36.0)]:
-        config = GuidanceConfig(guidance_scale=s, cfg_form=form)
+        config = SDSConfig(guidance_scale=s, cfg_form=form)
         guid = StableDiffusionGuidance(config=config, components=comps, device="cpu",
                                        resolution=RES)
         grads[form, s] = _latent_grad(guid, z0, seed=3)[0]
@@ -168,7 +168,7 @@ def test_loads_a_saved_folder_and_matches_injected_components(make_tiny_sd, tmp_
     b = injected(images, "a guitar", 0, torch.Generator().manual_seed(2))
     assert torch.equal(a.t, b.t)
     torch.testing.assert_close(a.loss, b.loss, rtol=1e-5, atol=0)
-    assert dataclasses.asdict(loaded.config) == dataclasses.asdict(GuidanceConfig())
+    assert dataclasses.asdict(loaded.config) == dataclasses.asdict(SDSConfig())
 
 
 def test_missing_models_give_one_line_errors(tmp_path: Path) -> None:

@@ -25,11 +25,11 @@ from reconstruct.methods.touchsdf.model import (
     Decoder,
     load_model,
     save_model,
-    torch_threads,
     weights_dir,
 )
 from reconstruct.methods.touchsdf.train import fit_decoder
 from reconstruct.observations import TactileObservations
+from reconstruct.threads import torch_threads
 from tactbench.contact import ContactConfig, simulate_contacts
 from tactbench.dataset import TouchSet
 from tactbench.errors import TactbenchError
@@ -48,11 +48,7 @@ def world(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 
 def touches(mesh: trimesh.Trimesh, k: int, seed: int = 0) -> TouchSet:
     c = simulate_contacts(mesh, OFFSET, TINY, ContactConfig(touches=k), seed=seed)
-    n = len(c)
-    return TouchSet(rgb=np.zeros((n, TINY.rows, TINY.cols, 3), np.uint8), height=c.height,
-                    gel=c.height, depth=c.depth, normal=c.normal, mask=c.mask, pose=c.pose,
-                    press_depth=c.press_depth, contact_area=c.contact_area,
-                    contact_point=c.contact_point)
+    return TouchSet.from_contacts(c)
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import pytest
 import torch
 import trimesh
 
-from reconstruct.guidance import GuidanceConfig, make_guidance
+from reconstruct.guidance import SDSConfig, make_guidance
 from reconstruct.guidance.prior import (
     PriorConfig,
     PriorGuidance,
@@ -109,7 +109,7 @@ def test_prior_guidance_gradient_is_the_sds_formula() -> None:
     m = tiny_model(1)
     with torch.no_grad():  # make the UNet output non-zero
         m.unet.out[-1].weight.normal_(0, 0.1)
-    cfg = GuidanceConfig.profile("cpu-fast")
+    cfg = SDSConfig.preset("cpu-fast")
     guid = make_guidance("prior", model=m, config=cfg)
     assert isinstance(guid, PriorGuidance) and guid.name == "prior"
     images = torch.rand(2, 3, 32, 32, requires_grad=True)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from reconstruct.guidance import GuidanceConfig
+from reconstruct.guidance import SDSConfig
 from reconstruct.guidance.prior import PriorGuidance, PriorModel, load_prior
 from reconstruct.guidance.prior.data import PriorDataConfig, render_shape_views
 from reconstruct.guidance.prior.train import PriorData, validation_loss
@@ -97,7 +97,7 @@ class _Bound:
 
 def _sds_fit(prior: PriorModel, prompt: str, steps: int = 40) -> float:
     shape = Cylinder(0.25, 0.25)  # squat: neither a bottle nor a bowl
-    guid = PriorGuidance(model=prior, config=GuidanceConfig.profile("cpu-fast"))
+    guid = PriorGuidance(model=prior, config=SDSConfig.preset("cpu-fast"))
     opt = torch.optim.Adam(shape.parameters(), lr=0.02)
     g = torch.Generator().manual_seed(0)
     for step in range(steps):

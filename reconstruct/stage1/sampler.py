@@ -1,4 +1,4 @@
-"""Tactile supervision for stage 1: the touches as torch tensors and seeded per-step batches.
+"""The tactile sampler of stage 1: the touches as torch tensors and seeded per-step batches.
 
 Every touch is a virtual camera (docs/methods.md, TactileObservations). Its contact pixels give
 rays that end on the observed surface (range ``t*``, outward normal ``n``); every pixel of the
@@ -17,6 +17,7 @@ import torch
 from torch import Tensor
 
 from reconstruct.observations import TactileObservations
+from reconstruct.stage1.config import SamplerConfig
 from tactbench.errors import TactbenchError
 
 
@@ -68,14 +69,9 @@ class TactileData:
     free_hi: Tensor
 
     @classmethod
-    def from_observations(
-        cls,
-        obs: TactileObservations,
-        band_out: float = 3e-3,
-        free_depth: float = 1e-2,
-        free_clearance: float = 1.5e-3,
-    ) -> TactileData:
-        """Build from observations; lengths in metres (see the module docstring)."""
+    def from_observations(cls, obs: TactileObservations, sampler: SamplerConfig) -> TactileData:
+        """Build from observations with the sampler's bands (see the module docstring)."""
+        band_out, free_depth = sampler.band_out, sampler.free_depth
         if len(obs.points) < 4:
             raise TactbenchError(
                 f"stage 1 needs contact pixels, got {len(obs.points)}; use touches that "
@@ -90,7 +86,7 @@ class TactileData:
         t_obs = ranges[k_idx, r_idx, c_idx].astype(np.float32)
         flat = (ranges.reshape(len(obs), -1)).astype(np.float64)
         hi_free = np.where(
-            flat > 0, flat - band_out, (cam.offset - free_clearance) * length[None]
+            flat > 0, flat - band_out, (cam.offset - sampler.free_clearance) * length[None]
         )
         lo = (cam.offset - free_depth) * length
         hi_free = np.maximum(hi_free, lo[None])
@@ -116,20 +112,15 @@ class TactileData:
     def __len__(self) -> int:
         return int(self.points.shape[0])
 
-    def sample(
-        self,
-        n_rays: int,
-        n_free: int,
-        band_in: float,
-        band_out: float,
-        generator: torch.Generator,
-    ) -> TactileBatch:
-        """Seeded batch: ``n_rays`` contact pixels (with replacement) and ``n_free`` points.
+    def sample(self, sampler: SamplerConfig, generator: torch.Generator) -> TactileBatch:
+        """Seeded batch: ``sampler.rays`` contact pixels (with replacement) and
+        ``sampler.free_points`` free-space points.
 
         Draw order from ``generator``: pixel indices, normal offsets, band offsets, free-space
         touch indices, pixels and depths. Offsets are uniform in ``[-band_in, band_out]``.
         """
-        g = generator
+        g, n_rays, n_free = generator, sampler.rays, sampler.free_points
+        band_in, band_out = sampler.band_in, sampler.band_out
         idx = torch.randint(0, len(self), (n_rays,), generator=g)
         p, n, d = self.points[idx], self.normals[idx], self.dirs[idx]
         span = band_in + band_out

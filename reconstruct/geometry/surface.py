@@ -1,0 +1,24 @@
+"""Area-weighted samples on triangles (numpy, float64)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def triangle_areas(tri: np.ndarray) -> np.ndarray:
+    """(F,) areas of the triangles ``tri`` (F, 3, 3)."""
+    return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
+def sample_triangles(tri: np.ndarray, n: int, rng: np.random.Generator
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` points uniform over the area of the triangles ``tri`` (F, 3, 3) and their face
+    indices (n,). Draw order from ``rng``: faces (by area), then the two barycentric
+    coordinates (reflected into the triangle when they sum above 1)."""
+    area = triangle_areas(tri)
+    face = rng.choice(len(tri), n, p=area / area.sum())
+    a, b = rng.random((2, n, 1))
+    flip = (a + b) > 1
+    a, b = np.where(flip, 1 - a, a), np.where(flip, 1 - b, b)
+    t = tri[face]
+    return t[:, 0] + a * (t[:, 1] - t[:, 0]) + b * (t[:, 2] - t[:, 0]), face

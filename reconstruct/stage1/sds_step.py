@@ -1,0 +1,102 @@
+"""The SDS step of stage 1: the guidance's gradient, capped against the tactile one.
+
+On a guided step the tactile gradient is already in the parameters' ``.grad``. The step
+renders the guided views (:mod:`reconstruct.stage1.guided_views`), backpropagates
+``weight x guidance(images).loss`` alone, and combines the two gradients: with
+``grad_ratio > 0`` the SDS gradient is scaled down so that its norm is at most that fraction of
+the tactile gradient's norm (norms over all parameters); with ``lr_factor > 0`` it takes its own
+AdamW step (learning rates ``lr_factor`` x the tactile ones) and the shared step sees the
+tactile gradient alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from scipy.spatial import cKDTree
+from torch import Tensor
+
+from reconstruct.geometry import SceneBound, SDFField
+from reconstruct.guidance import Guidance, GuidanceConfig
+from reconstruct.render import NeuSConfig, inv_s_from_variance
+from reconstruct.stage1.guided_views import guidance_images
+
+
+@dataclass(frozen=True)
+class Guided:
+    """What stage 1 needs to be guided: a ready backend, the prompt and the settings."""
+
+    backend: Guidance
+    prompt: str
+    config: GuidanceConfig
+
+    def takes_steps(self) -> bool:
+        """Whether SDS acts at all (neither the config nor the backend is ``none``)."""
+        return self.config.active() and getattr(self.backend, "name", "") != "none"
+
+
+def copy_grads(params: list[Tensor]) -> list[Tensor]:
+    """Detached copies of the parameters' gradients (zeros where there is none)."""
+    return [p.grad.detach().clone() if p.grad is not None else torch.zeros_like(p)
+            for p in params]
+
+
+def grad_norm(grads: list[Tensor]) -> float:
+    """The L2 norm over all the tensors of ``grads``."""
+    return math.sqrt(sum(float((g * g).sum()) for g in grads))
+
+
+def capped_scale(n_tactile: float, n_sds: float, ratio: float) -> float:
+    """Factor on the SDS gradient so that its norm is at most ``ratio`` x the tactile norm
+    (1 when it already is, or when ``ratio`` is 0: no cap)."""
+    if ratio > 0 and n_sds > ratio * n_tactile:
+        return ratio * n_tactile / n_sds
+    return 1.0
+
+
+class SDSStep:
+    """The guided part of a stage-1 step, with its own AdamW state when ``lr_factor > 0``."""
+
+    def __init__(self, guided: Guided, points: Any, groups: list[dict], betas: tuple,
+                 renderer: NeuSConfig, margin: float) -> None:
+        """``points`` (N, 3) contact points (for the touch mask); ``groups``: the tactile
+        optimiser's parameter groups; ``margin``: the bound margin (the views' field of view)."""
+        cfg = guided.config
+        self.guided, self.renderer, self.margin = guided, renderer, margin
+        self.params = [p for grp in groups for p in grp["params"]]
+        self.touches = cKDTree(points) if cfg.views.touch_mask[1] > 0 else None
+        self.own_opt = None
+        if cfg.lr_factor > 0:
+            own = [{"params": grp["params"], "lr": grp["lr"]} for grp in groups]
+            self.own_opt = torch.optim.AdamW(own, betas=betas, eps=1e-15, weight_decay=0.0)
+
+    def __call__(self, step: int, field: SDFField, bound: SceneBound, variance: Tensor,
+                 tactile_opt: torch.optim.Optimizer, generator: torch.Generator
+                 ) -> dict[str, Any]:
+        """Add the (capped) SDS gradient of ``step`` to the tactile one in ``.grad``, or take
+        its own AdamW step; returns the values to log."""
+        cfg, params = self.guided.config, self.params
+        g_tac = copy_grads(params)
+        tactile_opt.zero_grad(set_to_none=True)
+        inv_s = inv_s_from_variance(variance, bound.radius)
+        images = guidance_images(field, bound, inv_s, self.renderer, cfg.views, self.margin,
+                                 generator, self.touches)
+        out = self.guided.backend(images, self.guided.prompt, step, generator)
+        (cfg.weight * out.loss).backward()
+        g_sds = copy_grads(params)
+        n_tac, n_sds = grad_norm(g_tac), grad_norm(g_sds)
+        scale = capped_scale(n_tac, n_sds, cfg.grad_ratio)
+        for p, a, b in zip(params, g_tac, g_sds, strict=True):
+            p.grad = a + scale * b if self.own_opt is None else scale * b
+        if self.own_opt is not None:  # the prior's own step, then the tactile one
+            for grp_sds, grp in zip(self.own_opt.param_groups, tactile_opt.param_groups,
+                                    strict=True):
+                grp_sds["lr"] = grp["lr"] * cfg.lr_factor
+            self.own_opt.step()
+            for p, a in zip(params, g_tac, strict=True):
+                p.grad = a
+        return {"sds": float(out.loss.detach()), "grad_tactile": n_tac, "grad_sds": n_sds,
+                "sds_scale": scale, "t": out.t.tolist()}
