@@ -62,7 +62,8 @@ def _stage_arrays(object_id: str, touches: int) -> dict[str, np.ndarray]:
 
     from tactbench.contact import simulate_contacts
     from tactbench.contact.sampling import poisson_disk_candidates
-    from tactbench.pipeline import GenerateConfig, object_seed, render_touches
+    from tactbench.pipeline import GenerateConfig, render_touches
+    from tactbench.seeding import object_seed
     from tactbench.sensor.calibration import load_calibration
     from tactbench.sensor.presets import get_sensor
     from tactbench.shapes import load_object_mesh, resolve_shapes

@@ -7,7 +7,6 @@ import sys
 from pathlib import Path
 
 from tactbench import __version__
-from tactbench.cli_prior import add_prior_commands
 from tactbench.errors import TactbenchError
 from tactbench.eval.commands import add_commands as add_eval_commands
 from tactbench.executor import add_executor_arguments
@@ -140,12 +139,6 @@ def _cmd_export_record(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_train_touchsdf(args: argparse.Namespace) -> int:
-    from reconstruct.methods.touchsdf.train import main as train_main
-
-    return train_main(args.extra)
-
-
 DEMO_METHODS = "touchanything,tactile-only,touchsdf,poisson,hull"
 
 
@@ -239,16 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--touches", type=int, default=None, help="first K touches (default: all)")
     exp.set_defaults(func=_cmd_export_record)
 
-    base = sub.add_parser("baseline", help="train the learned baselines' shipped weights")
-    base_sub = base.add_subparsers(dest="baseline_command", required=True)
-    train = base_sub.add_parser("train", help="reproduce a baseline's weights in assets/")
-    train_sub = train.add_subparsers(dest="baseline", required=True)
-    tsdf = train_sub.add_parser("touchsdf", add_help=False,
-                                help="DeepSDF auto-decoders per category (--help for options)")
-    tsdf.set_defaults(func=_cmd_train_touchsdf, passes_extra=True)
-
     add_eval_commands(sub)
-    add_prior_commands(sub)
+    add_plugin_commands(sub)
     demo = sub.add_parser(
         "demo", help="simulate the ci set, reconstruct it with touchanything and the baselines, "
         "print the EMD table and write the figure (~15 min on 2 cores)")
@@ -258,6 +243,24 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--quiet", action="store_true", help="no per-object progress lines")
     demo.set_defaults(func=_cmd_demo)
     return parser
+
+
+COMMANDS_GROUP = "tactbench.commands"
+
+
+def add_plugin_commands(subparsers: argparse._SubParsersAction) -> None:
+    """Subcommands of installed packages: each ``tactbench.commands`` entry point names a
+    function ``add_commands(subparsers)``. One that fails to load is named on stderr, once,
+    and left out; the other commands still work."""
+    from importlib.metadata import entry_points
+
+    for ep in sorted(entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
+        try:
+            ep.load()(subparsers)
+        except Exception as exc:  # a broken plugin must not take the CLI down
+            print(f"warning: commands of {ep.name!r} ({ep.value}) not loaded: "
+                  f"{type(exc).__name__}: {exc}; reinstall the package that provides them",
+                  file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:

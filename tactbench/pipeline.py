@@ -6,7 +6,6 @@ stays a plain function of the previous stage's output.
 
 from __future__ import annotations
 
-import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -17,6 +16,7 @@ from tactbench.contact import ContactConfig, simulate_contacts
 from tactbench.dataset import DatasetWriter, ObjectRecord, TouchSet
 from tactbench.errors import TactbenchError
 from tactbench.executor import ExecutorConfig, TaskLost, run_tasks
+from tactbench.seeding import object_seed
 from tactbench.sensor.calibration import CalibrationTable, load_calibration
 from tactbench.sensor.deformation import DeformationConfig, deform_gel
 from tactbench.sensor.optics import OpticsConfig, render_tactile
@@ -56,11 +56,6 @@ class GenerateConfig:
     def to_dict(self) -> dict:
         """JSON-ready settings (stored in the dataset and compared on resume)."""
         return asdict(self)
-
-
-def object_seed(seed: int, object_id: str) -> int:
-    """Deterministic per-object seed from the global seed and the object id."""
-    return int(np.random.SeedSequence([seed, zlib.crc32(object_id.encode())]).generate_state(1)[0])
 
 
 def simulate_object(

@@ -77,3 +77,20 @@ def test_generate_on_ray_writes_the_arrays_of_one_job(local_ray, tmp_path: Path)
                 np.testing.assert_array_equal(a[f"objects/{oid}/{name}"][()],
                                               b[f"objects/{oid}/{name}"][()])
             assert a[f"objects/{oid}"].attrs["digest"] == b[f"objects/{oid}"].attrs["digest"]
+
+
+def _thread_settings(_: int) -> dict[str, str | None]:
+    from tactbench.executor import THREAD_VARS
+
+    return {v: os.environ.get(v) for v in THREAD_VARS}
+
+
+def test_local_workers_start_with_one_thread_before_numpy(monkeypatch):
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        monkeypatch.delenv(var, raising=False)
+    got = _collect(_thread_settings, [0, 1, 2], ExecutorConfig("local", 2))
+    for value in got.values():  # set in the environment the spawned interpreter starts with
+        assert value == {
+            "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+            "NUMEXPR_NUM_THREADS": "1"}
+    assert os.environ.get("OMP_NUM_THREADS") is None  # the driver's own settings are restored

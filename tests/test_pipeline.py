@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from tactbench.dataset import open_dataset
-from tactbench.pipeline import GenerateConfig, generate, object_seed
+from tactbench.pipeline import GenerateConfig, generate
+from tactbench.seeding import object_seed
 from tactbench.shapes import resolve_shapes
 
 FIELDS = ("rgb", "height", "gel", "depth", "normal", "mask", "pose", "press_depth",

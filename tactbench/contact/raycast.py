@@ -1,4 +1,8 @@
-"""One Open3D ray-casting scene per object, and a numpy-facing ray cast."""
+"""One Open3D ray-casting scene per object, and a numpy-facing ray cast.
+
+Open3D (Embree) finds the face each ray hits; the distance and the normal are recomputed from
+the face's float64 vertices (:mod:`tactbench.contact.exact_hits`), the same on every CPU.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,7 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
+from tactbench.contact.exact_hits import face_frames, refine_hits, vertex_faces
 from tactbench.contact.ray_grids import classify_hits
 from tactbench.errors import TactbenchError
 
@@ -20,6 +25,7 @@ class Hits:
         t: (N,) float64 ray parameter of the hit (in units of the direction length), inf = miss.
         normal: (N, 3) float32 unit face normal of the hit, turned to face the ray origin
             (zeros on a miss).
+        face: (N,) int64 index of the face hit, -1 = miss.
         surface: (N,) bool: the hit counts as the object's surface seen from outside: a front
             face of a closed mesh, or any face of an open (non-watertight) mesh.
         inside: (N,) bool: a closed mesh was hit from behind, i.e. the ray started inside it.
@@ -29,6 +35,7 @@ class Hits:
     normal: np.ndarray
     surface: np.ndarray
     inside: np.ndarray
+    face: np.ndarray
 
 
 class Scene:
@@ -51,6 +58,10 @@ class Scene:
                 "mesh faces index missing vertices; repair it or pick another file"
             )
         self.closed = bool(mesh.is_volume)
+        self._faces = np.ascontiguousarray(faces, dtype=np.int64)
+        self._frames = face_frames(vertices, self._faces)
+        self._normals = self._frames[3].astype(np.float32)
+        self._ring = vertex_faces(self._faces, len(vertices))
         self._scene = o3d.t.geometry.RaycastingScene()
         self._scene.add_triangles(
             o3d.core.Tensor.from_numpy(np.ascontiguousarray(vertices, dtype=np.float32)),
@@ -76,9 +87,15 @@ class Scene:
     def cast_rays(self, rays: np.ndarray) -> Hits:
         """Cast (N, 6) float32 rays (origin, direction), as ``ray_grids`` builds them."""
         out = self._scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
-        t = out["t_hit"].numpy()
-        normal = out["primitive_normals"].numpy()  # zeros on a miss
+        prim = out["primitive_ids"].numpy().astype(np.int64)
+        prim[prim == o3d.t.geometry.RaycastingScene.INVALID_ID] = -1
+        t = np.empty(len(prim))
+        face = np.empty(len(prim), dtype=np.int64)
+        v0, e1, e2, _ = self._frames
+        refine_hits(prim, rays, self._faces, v0, e1, e2, *self._ring, t, face)
+        normal = np.where((face >= 0)[:, None], self._normals[np.maximum(face, 0)],
+                          np.float32(0))
         surface = np.empty(len(t), dtype=bool)
         inside = np.empty(len(t), dtype=bool)
         classify_hits(t, normal, rays, self.closed, surface, inside)
-        return Hits(t=t.astype(np.float64), normal=normal, surface=surface, inside=inside)
+        return Hits(t=t, normal=normal, surface=surface, inside=inside, face=face)

@@ -182,7 +182,8 @@ def setting_keys(config: Any, prefix: str = "") -> list[str]:
     return out
 
 
-def _replace_path(obj: Any, path: list[str], value: Any, text: str, key: str) -> Any:
+def _replace_path(obj: Any, path: list[str], value: Any, text: str, key: str,
+                  prefix: str = "") -> Any:
     import difflib
 
     names = {f.name: f for f in dataclasses.fields(obj)} if dataclasses.is_dataclass(obj) \
@@ -190,14 +191,15 @@ def _replace_path(obj: Any, path: list[str], value: Any, text: str, key: str) ->
     if path[0] not in names:
         keys = setting_keys(obj) if names else []
         near = difflib.get_close_matches(path[-1], [k.split(".")[-1] for k in keys], n=5)
-        hint = [k for k in keys if k.split(".")[-1] in near] or keys[:12]
+        hint = [prefix + k for k in keys if k.split(".")[-1] in near] or \
+            [prefix + k for k in keys[:12]]
         raise TactbenchError(
             f"--set {key}: {type(obj).__name__} has no setting {path[0]!r}; valid keys near it: "
             f"{', '.join(hint) or 'none'}"
         )
     current = getattr(obj, path[0])
     if len(path) > 1:
-        value = _replace_path(current, path[1:], value, text, key)
+        value = _replace_path(current, path[1:], value, text, key, f"{prefix}{path[0]}.")
     elif dataclasses.is_dataclass(current):
         value = _preset(current, value, text, key)
     else:

@@ -17,7 +17,6 @@ import json
 import platform
 import time
 import traceback
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -34,6 +33,7 @@ from tactbench.eval import registry
 from tactbench.eval.metrics import MetricConfig, evaluate_mesh
 from tactbench.executor import ExecutorConfig, TaskLost, run_tasks
 from tactbench.outputs import atomic_write
+from tactbench.seeding import object_seed
 
 RESULT_SCHEMA = 1
 
@@ -73,11 +73,6 @@ def result_paths(out: str | Path, method: str, touches: int | None, object_id: s
     """(json, ply) paths of one job's result."""
     d = Path(out) / method / f"t{touches_label(touches)}"
     return d / f"{object_id}.json", d / f"{object_id}.ply"
-
-
-def object_seed(base_seed: int, object_id: str) -> int:
-    """Seed handed to a method for one object: depends only on the base seed and the id."""
-    return zlib.crc32(f"{int(base_seed)}/{object_id}".encode())
 
 
 def dataset_fingerprint(attrs: dict[str, Any]) -> str:

@@ -69,7 +69,7 @@ def test_eval_on_nan_data_stops_before_any_job(copy, tmp_path, capsys, what, fra
 @pytest.mark.parametrize("setting,fragment", [
     ("max_points=abc", "expected a whole number, got 'abc'"),
     ("max_points=-5", "max_points=-5 is impossible"),
-    ("stage1.steps=abc", "none of the methods"),
+    ("stage1.optimiser.steps=abc", "none of the methods"),
     ("max_pionts=5", "none of the methods"),
 ])
 def test_bad_settings_stop_before_any_job(tiny_dataset, tmp_path, capsys, setting, fragment):
@@ -79,8 +79,8 @@ def test_bad_settings_stop_before_any_job(tiny_dataset, tmp_path, capsys, settin
 
 def test_stage1_steps_of_the_wrong_type(tiny_dataset, tmp_path, capsys):
     argv = ["eval", "--data", str(tiny_dataset), "--method", "tactile-only", "--touches", "4",
-            "--out", str(tmp_path / "res"), "--quiet", "--set", "stage1.steps=abc"]
-    one_line_error(capsys, argv, "stage1.steps=abc: expected a whole number")
+            "--out", str(tmp_path / "res"), "--quiet", "--set", "stage1.optimiser.steps=abc"]
+    one_line_error(capsys, argv, "stage1.optimiser.steps=abc: expected a whole number")
 
 
 def test_eval_out_that_cannot_be_written(tiny_dataset, tmp_path, capsys):

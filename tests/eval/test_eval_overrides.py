@@ -130,3 +130,31 @@ def test_plan_refuses_an_override_no_method_has(tmp_path):
     with pytest.raises(TactbenchError, match="none of the methods hull, poisson has"):
         plan(str(path), ["hull", "poisson"], [None], "cpu-fast", 0, str(tmp_path),
              MetricConfig(), overrides=(("guidance", "sd"),))
+
+
+def test_the_nested_method_configs_take_typed_dotted_keys():
+    from reconstruct.methods.tactile_only import TactileOnlyConfig
+    from reconstruct.methods.touchanything import TouchAnythingConfig
+
+    ta = apply_overrides(TouchAnythingConfig(), (
+        ("stage1.optimiser.steps", "30"), ("guidance.views.touch_mask", "[0.005, 0.015]"),
+        ("guidance.sds.guidance_scale", "3"), ("guidance.prompt", "an airplane")))
+    assert ta.stage1.optimiser.steps == 30 and ta.guidance.views.touch_mask == (0.005, 0.015)
+    assert ta.guidance.sds.guidance_scale == 3.0 and ta.guidance.prompt == "an airplane"
+    with pytest.raises(TactbenchError, match="valid keys near it: stage1.optimiser.steps"):
+        apply_overrides(TactileOnlyConfig(), (("stage1.optimiser.step", "3"),))
+    with pytest.raises(TactbenchError, match="stage1.sampler.rays=many: expected a whole number"):
+        apply_overrides(TactileOnlyConfig(), (("stage1.sampler.rays", "many"),))
+    with pytest.raises(TactbenchError, match="sampler settings: need rays >= 1"):
+        apply_overrides(TactileOnlyConfig(), (("stage1.sampler.rays", "0"),))
+
+
+def test_a_group_takes_a_named_preset_and_names_them_when_wrong():
+    from reconstruct.guidance import SDSConfig
+    from reconstruct.methods.touchanything import TouchAnythingConfig
+
+    ta = apply_overrides(TouchAnythingConfig(), (("guidance.sds", "cpu-fast"),))
+    assert ta.guidance.sds == SDSConfig.preset("cpu-fast")
+    with pytest.raises(TactbenchError, match=r"a preset \(paper, paper-stage2, cpu-fast, "
+                                             r"prior-cpu-fast\) or one of guidance.sds."):
+        apply_overrides(TouchAnythingConfig(), (("guidance.sds", "fast"),))

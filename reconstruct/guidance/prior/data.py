@@ -33,6 +33,11 @@ from tactbench.shapes import PRIOR_CATEGORIES, describe, make_shape, train_seeds
 _GL = np.array([1.0, -1.0, -1.0])  # OpenCV camera axes -> OpenGL camera axes
 
 
+def parse_categories(text: str) -> tuple[str, ...]:
+    """``--categories``: "all" (the twelve prior categories) or a comma list."""
+    return PRIOR_CATEGORIES if text == "all" else tuple(c.strip() for c in text.split(","))
+
+
 @dataclass(frozen=True)
 class PriorDataConfig:
     """What ``tactbench prior render`` draws.

@@ -1,6 +1,9 @@
-"""Argparse wiring of ``tactbench prior render | train | sample`` (the embedded shape prior).
+"""The ``tactbench`` subcommands this package adds: ``prior render | train | sample`` (the
+embedded shape prior) and ``baseline train touchsdf`` (the learned baseline's weights).
 
-Handlers import torch and the prior lazily, so ``tactbench --help`` stays fast.
+``tactbench`` finds them through the ``tactbench.commands`` entry point (:func:`add_commands`),
+as it finds the methods through ``tactbench.methods``, so it runs without this package.
+Handlers import torch and the models lazily, so ``tactbench --help`` stays fast.
 """
 
 from __future__ import annotations
@@ -14,10 +17,13 @@ from tactbench.errors import TactbenchError
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from reconstruct.guidance.prior.data import PriorDataConfig, render_training_set
-    from tactbench.shapes.procedural import PRIOR_CATEGORIES
+    from reconstruct.guidance.prior.data import (
+        PriorDataConfig,
+        parse_categories,
+        render_training_set,
+    )
 
-    cats = PRIOR_CATEGORIES if args.categories == "all" else tuple(args.categories.split(","))
+    cats = parse_categories(args.categories)
     cfg = PriorDataConfig(categories=cats, shapes=args.shapes, views=args.views,
                           resolution=args.resolution, seed=args.seed)
     t0 = time.perf_counter()
@@ -127,6 +133,24 @@ def _cmd_sample(args: argparse.Namespace) -> int:
     save_image_grid(np.stack(rows), args.prompt, args.out)
     print(f"wrote {args.out}: {len(rows)} prompt(s) x {args.n} samples")
     return 0
+
+
+def _cmd_train_touchsdf(args: argparse.Namespace) -> int:
+    from reconstruct.methods.touchsdf.train import main as train_main
+
+    return train_main(args.extra)
+
+
+def add_commands(subparsers: argparse._SubParsersAction) -> None:
+    """The ``tactbench.commands`` entry point: add this package's subcommands."""
+    add_prior_commands(subparsers)
+    base = subparsers.add_parser("baseline", help="train the learned baselines' shipped weights")
+    base_sub = base.add_subparsers(dest="baseline_command", required=True)
+    train = base_sub.add_parser("train", help="reproduce a baseline's weights in assets/")
+    train_sub = train.add_subparsers(dest="baseline", required=True)
+    tsdf = train_sub.add_parser("touchsdf", add_help=False,
+                                help="DeepSDF auto-decoders per category (--help for options)")
+    tsdf.set_defaults(func=_cmd_train_touchsdf, passes_extra=True)
 
 
 def add_prior_commands(subparsers: argparse._SubParsersAction) -> None:
