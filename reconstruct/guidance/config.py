@@ -178,10 +178,6 @@ class GuidanceConfig:
             raise TactbenchError("guidance.weight, grad_ratio and lr_factor must be >= 0, "
                                  "sd_resolution >= 64")
 
-    def active(self) -> bool:
-        """Whether SDS acts at all (a backend other than "none")."""
-        return self.backend != "none"
-
     def guided(self, step: int) -> bool:
         """Whether stage-1 ``step`` takes an SDS step."""
         return step >= self.start and (step - self.start) % self.every == 0

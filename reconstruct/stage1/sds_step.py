@@ -35,7 +35,7 @@ class Guided:
 
     def takes_steps(self) -> bool:
         """Whether SDS acts at all (neither the config nor the backend is ``none``)."""
-        return self.config.active() and getattr(self.backend, "name", "") != "none"
+        return self.config.backend != "none" and getattr(self.backend, "name", "") != "none"
 
 
 def copy_grads(params: list[Tensor]) -> list[Tensor]:
