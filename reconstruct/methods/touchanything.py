@@ -1,4 +1,4 @@
-"""Method ``touchanything``: stage 1 with score distillation from a 2D diffusion prior (the paper's).
+"""Method ``touchanything``: stage 1 with score distillation from a 2D diffusion prior (paper).
 
 Guidance (``TouchAnythingConfig.guidance``, a :class:`~reconstruct.guidance.GuidanceConfig`):
 backend ``"prior"`` (default; the embedded normal-map prior, ``assets/prior/prior.pt`` or

@@ -46,9 +46,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                    help="override a method config field, e.g. stage1.optimiser.steps=300, "
                         "guidance.sds.guidance_scale=3, guidance.sds=paper (a preset); "
                         "repeatable")
-    p.add_argument("--guidance", default=None, choices=("prior", "sd", "none"),
-                   help="touchanything: the guidance backend (shorthand for --set "
-                        "guidance.backend=...; with sd and --profile cpu-fast also "
+    p.add_argument("--guidance", default=None,
+                   help="touchanything: the guidance backend, prior | sd | none (shorthand "
+                        "for --set guidance.backend=...; with sd and --profile cpu-fast also "
                         "guidance.sds=cpu-fast, Stable Diffusion's CPU schedule)")
     p.add_argument("--sd-model", default=None, help="touchanything: local Stable Diffusion "
                    "folder (shorthand for --set guidance.sd_model=DIR)")
