@@ -21,6 +21,8 @@ from tactbench.vec import norm
 
 EDGE = 1e-5
 """Barycentric distance to an edge below which Embree's choice of face is checked."""
+MISS = np.uint32(0xFFFFFFFF)
+"""Open3D's primitive id of a ray that hit nothing."""
 
 
 def face_frames(vertices: np.ndarray, faces: np.ndarray
@@ -45,6 +47,14 @@ def vertex_faces(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.nda
     start = np.zeros(n_vertices + 1, dtype=np.int64)
     np.cumsum(np.bincount(flat, minlength=n_vertices), out=start[1:])
     return start, order // 3
+
+
+@njit(cache=True, nogil=True)
+def face_normals(face, normals, out):  # pragma: no cover - compiled
+    """``out`` (N, 3) float32: the unit normal of each ray's face, zeros where ``face`` is -1."""
+    for i in range(face.shape[0]):
+        for k in range(3):
+            out[i, k] = normals[face[i], k] if face[i] >= 0 else np.float32(0.0)
 
 
 @njit(cache=True, nogil=True)
@@ -74,12 +84,13 @@ def _intersect(ray, v0, e1, e2):  # pragma: no cover - compiled
 def refine_hits(prim, rays, faces, v0, e1, e2, ring_start, ring, t_out, face_out
                 ):  # pragma: no cover - compiled
     """Fill ``t_out`` (N,) float64 (inf: miss) and ``face_out`` (N,) int64 (-1: miss) from
-    Embree's face ids ``prim`` (N,) int64 (-1: miss) of ``rays`` (N, 6) (module docstring)."""
+    Embree's face ids ``prim`` (N,) uint32 (``MISS``: none) of ``rays`` (N, 6) (module
+    docstring)."""
     for i in range(prim.shape[0]):
-        f = prim[i]
         t_out[i], face_out[i] = np.inf, -1
-        if f < 0:
+        if prim[i] == MISS:
             continue
+        f = np.int64(prim[i])
         t, inside = _intersect(rays[i], v0[f], e1[f], e2[f])
         if inside >= EDGE and t > 0.0:
             t_out[i], face_out[i] = t, f

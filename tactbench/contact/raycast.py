@@ -12,7 +12,7 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
-from tactbench.contact.exact_hits import face_frames, refine_hits, vertex_faces
+from tactbench.contact.exact_hits import face_frames, face_normals, refine_hits, vertex_faces
 from tactbench.contact.ray_grids import classify_hits
 from tactbench.errors import TactbenchError
 
@@ -87,14 +87,13 @@ class Scene:
     def cast_rays(self, rays: np.ndarray) -> Hits:
         """Cast (N, 6) float32 rays (origin, direction), as ``ray_grids`` builds them."""
         out = self._scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
-        prim = out["primitive_ids"].numpy().astype(np.int64)
-        prim[prim == o3d.t.geometry.RaycastingScene.INVALID_ID] = -1
+        prim = out["primitive_ids"].numpy()
         t = np.empty(len(prim))
         face = np.empty(len(prim), dtype=np.int64)
         v0, e1, e2, _ = self._frames
         refine_hits(prim, rays, self._faces, v0, e1, e2, *self._ring, t, face)
-        normal = np.where((face >= 0)[:, None], self._normals[np.maximum(face, 0)],
-                          np.float32(0))
+        normal = np.empty((len(prim), 3), dtype=np.float32)
+        face_normals(face, self._normals, normal)
         surface = np.empty(len(t), dtype=bool)
         inside = np.empty(len(t), dtype=bool)
         classify_hits(t, normal, rays, self.closed, surface, inside)

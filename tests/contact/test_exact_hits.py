@@ -47,7 +47,7 @@ def test_a_ray_through_a_shared_edge_gets_one_answer_whichever_face_embree_picke
     out = []
     for side in (0, 1):  # pretend Embree reported one neighbour, then the other
         t, face = np.empty(len(rays)), np.empty(len(rays), np.int64)
-        refine_hits(upper[:, side].astype(np.int64), rays, faces, v0, e1, e2, *ring, t, face)
+        refine_hits(upper[:, side].astype(np.uint32), rays, faces, v0, e1, e2, *ring, t, face)
         out.append((t, face))
     assert np.array_equal(out[0][0], out[1][0]) and np.array_equal(out[0][1], out[1][1])
     assert np.isfinite(out[0][0]).all()
