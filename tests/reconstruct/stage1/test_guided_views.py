@@ -44,7 +44,7 @@ def test_sphere_renders_as_a_disc_of_outward_normals():
     n = img * 2 - 1  # back to normals
     white = (img > 0.999).all(dim=1)
     covered = (n.norm(dim=1) - 1).abs() < 0.05
-    assert float((white | covered).float().mean()) > 0.95  # but for the anti-aliased rim
+    assert float((white | covered).float().mean()) > 0.98  # measured: 1.0
     # OpenGL camera frame: normals face the camera (+z) at the disc's centre
     assert torch.all(n[:, 2, 15:17, 15:17] > 0.95)
     # the same cameras (the first draws of the generator): disc radius from their distance
@@ -53,7 +53,7 @@ def test_sphere_renders_as_a_disc_of_outward_normals():
     dist = (cams[:, :3, 3].double() - torch.tensor(CENTRE)).norm(dim=1).numpy()
     expect = np.tan(np.arcsin(R / dist)) / np.tan(np.radians(fov) / 2) * 16
     radius = np.sqrt((~white).float().sum(dim=(1, 2)).numpy() / np.pi)
-    np.testing.assert_allclose(radius, expect, rtol=0.08)
+    np.testing.assert_allclose(radius, expect, rtol=0.03)  # measured: within 0.7 %
 
 
 def test_touch_mask_keeps_the_sds_gradient_off_the_touched_surface(obs):

@@ -71,8 +71,8 @@ def test_fit_hull_brings_the_field_to_the_hull(hull):
     before = hull.loss(field, x, weighted=False).item()
     final = fit_hull(field, hull, bound, InitConfig(steps=150), OptimiserConfig(), g)
     after = hull.loss(field, x, weighted=False).item()
-    # measured: 0.18 -> 0.011 bound radii (1.1 mm at this 10 cm bound)
-    assert after < 0.2 * before and final < 0.03 and after < 0.03
+    # measured: 0.078 -> 0.0023 bound radii (0.23 mm at this 10 cm bound)
+    assert after < 0.1 * before and final < 0.01 and after < 0.01
 
 
 def test_hull_is_built_only_when_used_and_flat_points_are_refused():
