@@ -9,7 +9,7 @@ from pathlib import Path
 from tactbench import __version__
 from tactbench.errors import TactbenchError
 from tactbench.eval.commands import add_commands as add_eval_commands
-from tactbench.executor import add_executor_arguments
+from tactbench.executor import add_executor_arguments, pin_cpu_paths
 from tactbench.outputs import image_path, writable_folder
 from tactbench.units import parse_length, parse_length_range
 
@@ -265,6 +265,7 @@ def add_plugin_commands(subparsers: argparse._SubParsersAction) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; user errors print one line and exit with status 2."""
+    pin_cpu_paths()  # before anything imports torch
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra and not getattr(args, "passes_extra", False):

@@ -31,6 +31,10 @@ from tactbench.errors import TactbenchError
 EXECUTORS = ("local", "ray")
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                "NUMEXPR_NUM_THREADS")
+CPU_PATHS = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
+"""The code paths torch's kernels, MKL and oneDNN take on a CPU with AVX2: the same on an AVX2
+and an AVX-512 machine (measured: without them the tactile-only EMD of an object moved by
+up to 4 % between two paths of one machine)."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,25 @@ def run_tasks(fn: Callable[[Any], Any], items: Sequence[Any], config: ExecutorCo
             on_result(i, fn(item))
     else:
         _run_processes(fn, items, config.jobs, on_result)
+
+
+def pin_cpu_paths() -> dict[str, str]:
+    """Set :data:`CPU_PATHS` in this process's environment (a value the user set is kept) when
+    the CPU has AVX2; call it before torch is imported (worker processes inherit it). Returns
+    what is in effect."""
+    if not _has_avx2():
+        return {}
+    for var, value in CPU_PATHS.items():
+        os.environ.setdefault(var, value)
+    return {var: os.environ[var] for var in CPU_PATHS}
+
+
+def _has_avx2() -> bool:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return any(line.startswith("flags") and " avx2" in line for line in f)
+    except OSError:  # not Linux: leave the libraries' own choice
+        return False
 
 
 def limit_threads() -> None:
@@ -145,7 +168,8 @@ def _run_ray(fn: Callable[[Any], Any], items: Sequence[Any], config: ExecutorCon
         try:
             ray.init(address=config.address, num_cpus=None if config.address else config.jobs,
                      include_dashboard=False, log_to_driver=False, configure_logging=False,
-                     runtime_env={"env_vars": {v: "1" for v in THREAD_VARS}})
+                     runtime_env={"env_vars": {**{v: "1" for v in THREAD_VARS},
+                                               **pin_cpu_paths()}})
         except (ConnectionError, ValueError, RuntimeError) as exc:
             raise TactbenchError(f"cannot start or join Ray at {config.address or 'local'} "
                                  f"({str(exc).splitlines()[0][:150]}); start a cluster with "

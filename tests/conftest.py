@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import pytest
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # the CLI's torch / MKL / oneDNN code paths, before any test imports torch
+
 
 @pytest.fixture(scope="session")
 def local_ray():

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import platform
 import time
 import traceback
@@ -31,7 +32,7 @@ from tactbench.dataset.digest import object_digest
 from tactbench.errors import TactbenchError, short_reason
 from tactbench.eval import registry
 from tactbench.eval.metrics import MetricConfig, evaluate_mesh
-from tactbench.executor import ExecutorConfig, TaskLost, run_tasks
+from tactbench.executor import CPU_PATHS, ExecutorConfig, TaskLost, run_tasks
 from tactbench.outputs import atomic_write
 from tactbench.seeding import object_seed
 
@@ -117,6 +118,7 @@ def software_versions(method_target: str | None = None) -> dict[str, str]:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             pass
+    out.update({var: os.environ[var] for var in CPU_PATHS if var in os.environ})
     if method_target:
         out["method_entry_point"] = method_target
     return out
