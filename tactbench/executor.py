@@ -33,8 +33,8 @@ THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                "NUMEXPR_NUM_THREADS")
 CPU_PATHS = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
 """The code paths torch's kernels, MKL and oneDNN take on a CPU with AVX2: the same on an AVX2
-and an AVX-512 machine (measured: without them the tactile-only EMD of an object moved by
-up to 4 % between two paths of one machine)."""
+and an AVX-512 machine (measured, docs/reproducibility.md: switching one library's path on
+one machine moved an object's tactile-only or touchsdf EMD by up to 8 %)."""
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,12 @@ PROFILE_NAMES = ("cpu-fast", "paper")
 """The profiles every method has."""
 
 
+def report(progress: ProgressCallback | None, fraction: float, message: str) -> None:
+    """Call ``progress`` (if any) with ``fraction`` clipped to [0, 1]."""
+    if progress is not None:
+        progress(float(min(max(fraction, 0.0), 1.0)), message)
+
+
 @dataclasses.dataclass(frozen=True)
 class MethodConfig:
     """Base of method configs: frozen, documented defaults, named profiles."""
@@ -83,15 +89,7 @@ class BaseMethod:
     ) -> TactileObservations:
         return TactileObservations.from_touches(touches, sensor, perception)
 
-    @staticmethod
-    def report(progress: ProgressCallback | None, fraction: float, message: str) -> None:
-        report(progress, fraction, message)
-
-
-def report(progress: ProgressCallback | None, fraction: float, message: str) -> None:
-    """Call ``progress`` (if any) with ``fraction`` clipped to [0, 1]."""
-    if progress is not None:
-        progress(float(min(max(fraction, 0.0), 1.0)), message)
+    report = staticmethod(report)
 
 
 def add_note(mesh: trimesh.Trimesh, note: str) -> trimesh.Trimesh:

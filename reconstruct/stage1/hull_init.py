@@ -111,14 +111,14 @@ def hull_for(points: np.ndarray, init: InitConfig, hull_weight: float, seed: int
     return None
 
 
-def fit_hull(field: SDFField, hull: HullSDF, bound: SceneBound, init: InitConfig,
-             optimiser: OptimiserConfig, generator: torch.Generator) -> float:
+def fit_hull(field: SDFField, hull: HullSDF, init: InitConfig, optimiser: OptimiserConfig,
+             generator: torch.Generator) -> float:
     """``init.steps`` of L1 between the field and the hull SDF (bound radii), Adam with the
     optimiser's grid and MLP learning rates; returns the final loss."""
     opt = torch.optim.Adam(field.param_groups(optimiser.lr_grid, optimiser.lr_net), eps=1e-15)
     loss = torch.zeros(())
     for _ in range(init.steps):
-        x = hull.sample(init.points, bound, init.noise, generator)
+        x = hull.sample(init.points, field.bound, init.noise, generator)
         loss = hull.loss(field, x, weighted=False)
         opt.zero_grad(set_to_none=True)
         loss.backward()

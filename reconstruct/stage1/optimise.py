@@ -108,7 +108,7 @@ def fit_stage1(
     t0 = time.perf_counter()
     hull = hull_for(obs.points, config.init, config.losses.hull, seed)
     if hull is not None and config.init.kind == "hull" and config.init.steps:
-        loss = fit_hull(field, hull, bound, config.init, config.optimiser, g)
+        loss = fit_hull(field, hull, config.init, config.optimiser, g)
         history.append({"step": -1, "hull_fit": loss, "seconds": time.perf_counter() - t0})
     variance = torch.nn.Parameter(torch.tensor(config.renderer.variance_init))
     opt, sched = make_optimiser(field, variance, config)

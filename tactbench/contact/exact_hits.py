@@ -21,6 +21,9 @@ from tactbench.vec import norm
 
 EDGE = 1e-5
 """Barycentric distance to an edge below which Embree's choice of face is checked."""
+INSIDE = -1e-9
+"""Smallest barycentric coordinate that still counts as inside a face in the search around an
+edge: a ray exactly on a shared edge is inside both faces, never inside neither."""
 MISS = np.uint32(0xFFFFFFFF)
 """Open3D's primitive id of a ray that hit nothing."""
 
@@ -100,6 +103,6 @@ def refine_hits(prim, rays, faces, v0, e1, e2, ring_start, ring, t_out, face_out
             for j in range(ring_start[vert], ring_start[vert + 1]):
                 g = ring[j]
                 t, inside = _intersect(rays[i], v0[g], e1[g], e2[g])
-                if inside >= -1e-9 and t > 0.0 and (
+                if inside >= INSIDE and t > 0.0 and (
                         t < t_out[i] or (t == t_out[i] and g < face_out[i])):
                     t_out[i], face_out[i] = t, g

@@ -59,8 +59,8 @@ class Scene:
             )
         self.closed = bool(mesh.is_volume)
         self._faces = np.ascontiguousarray(faces, dtype=np.int64)
-        self._frames = face_frames(vertices, self._faces)
-        self._normals = self._frames[3].astype(np.float32)
+        self._v0, self._e1, self._e2, normals = face_frames(vertices, self._faces)
+        self._normals = normals.astype(np.float32)
         self._ring = vertex_faces(self._faces, len(vertices))
         self._scene = o3d.t.geometry.RaycastingScene()
         self._scene.add_triangles(
@@ -90,8 +90,8 @@ class Scene:
         prim = out["primitive_ids"].numpy()
         t = np.empty(len(prim))
         face = np.empty(len(prim), dtype=np.int64)
-        v0, e1, e2, _ = self._frames
-        refine_hits(prim, rays, self._faces, v0, e1, e2, *self._ring, t, face)
+        refine_hits(prim, rays, self._faces, self._v0, self._e1, self._e2, *self._ring, t,
+                    face)
         normal = np.empty((len(prim), 3), dtype=np.float32)
         face_normals(face, self._normals, normal)
         surface = np.empty(len(t), dtype=bool)

@@ -69,7 +69,7 @@ def test_fit_hull_brings_the_field_to_the_hull(hull):
     g = torch.Generator().manual_seed(0)
     x = hull.sample(4000, bound, 0.005, torch.Generator().manual_seed(9))
     before = hull.loss(field, x, weighted=False).item()
-    final = fit_hull(field, hull, bound, InitConfig(steps=150), OptimiserConfig(), g)
+    final = fit_hull(field, hull, InitConfig(steps=150), OptimiserConfig(), g)
     after = hull.loss(field, x, weighted=False).item()
     # measured: 0.078 -> 0.0023 bound radii (0.23 mm at this 10 cm bound)
     assert after < 0.1 * before and final < 0.01 and after < 0.01
