@@ -3,26 +3,19 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
-from analytic_touches import SENSOR, TrueSphere, sphere_touches
+from analytic_touches import TrueSphere
 from scipy.spatial import cKDTree
+from sphere_scene import CENTRE, R
 
 from reconstruct.geometry import SceneBound
 from reconstruct.guidance import ViewConfig
-from reconstruct.observations import TactileObservations
 from reconstruct.render import get_profile, inv_s_from_variance, object_fov, orbit_cameras
 from reconstruct.stage1 import Stage1Config, make_field
 from reconstruct.stage1.guided_views import guidance_images
 from reconstruct.stage1.near_touches import touch_weight
 
-R, CENTRE = 0.05, np.array([0.02, 0.1, -0.03])
 MARGIN = 1.5
-
-
-@pytest.fixture(scope="module")
-def obs() -> TactileObservations:
-    return TactileObservations.from_touches(sphere_touches(R, CENTRE, k=20), SENSOR.to_dict())
 
 
 def test_touch_weight_ramps_from_near_to_far():

@@ -7,11 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from analytic_touches import SENSOR, sphere_touches
+from sphere_scene import CENTRE, R
 
 from reconstruct.geometry import extract_mesh
 from reconstruct.guidance import GuidanceConfig, SDSConfig, ViewConfig
-from reconstruct.observations import TactileObservations
 from reconstruct.render import inv_s_from_variance, orbit_cameras, render_normal_maps
 from reconstruct.stage1 import (
     Guided,
@@ -25,7 +24,6 @@ from reconstruct.stage1 import (
 )
 from reconstruct.threads import torch_threads
 
-R, CENTRE = 0.05, np.array([0.02, 0.1, -0.03])
 SMALL = Stage1Config(
     sampler=SamplerConfig(rays=256, normal_rays=64, free_points=256, eikonal_points=128),
     init=InitConfig(kind="sphere", steps=0), meshing=MeshingConfig(resolution=32), log_every=1)
@@ -38,11 +36,6 @@ def small(steps: int, lr_decay: float = 0.1) -> Stage1Config:
 def guide(backend, start: int, count: int, size: int, **kw) -> Guided:
     cfg = GuidanceConfig(start=start, weight=1.0, views=ViewConfig(count=count, size=size), **kw)
     return Guided(backend, "a ball", cfg)
-
-
-@pytest.fixture(scope="module")
-def obs() -> TactileObservations:
-    return TactileObservations.from_touches(sphere_touches(R, CENTRE, k=20), SENSOR.to_dict())
 
 
 def test_fitting_sphere_touches_recovers_the_radius(obs):
