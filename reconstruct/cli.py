@@ -1,5 +1,6 @@
 """The ``tactbench`` subcommands this package adds: ``prior render | train | sample`` (the
-embedded shape prior) and ``baseline train touchsdf`` (the learned baseline's weights).
+embedded shape prior), ``perception train | eval`` (``reconstruct.perception.cli``) and
+``baseline train touchsdf`` (the learned baseline's weights).
 
 ``tactbench`` finds them through the ``tactbench.commands`` entry point (:func:`add_commands`),
 as it finds the methods through ``tactbench.methods``, so it runs without this package.
@@ -143,7 +144,10 @@ def _cmd_train_touchsdf(args: argparse.Namespace) -> int:
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
     """The ``tactbench.commands`` entry point: add this package's subcommands."""
+    from reconstruct.perception.cli import add_perception_commands
+
     add_prior_commands(subparsers)
+    add_perception_commands(subparsers)
     base = subparsers.add_parser("baseline", help="train the learned baselines' shipped weights")
     base_sub = base.add_subparsers(dest="baseline_command", required=True)
     train = base_sub.add_parser("train", help="reproduce a baseline's weights in assets/")

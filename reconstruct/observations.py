@@ -15,57 +15,12 @@ from typing import Any
 
 import numpy as np
 
+from reconstruct.perception import perceive_camera, split_name
+from reconstruct.virtual_camera import VirtualCamera
 from tactbench.dataset import TouchSet
 from tactbench.errors import TactbenchError
 
-PERCEPTIONS = ("oracle",)
-
-
-@dataclass(frozen=True)
-class VirtualCamera:
-    """Pinhole model of the per-touch virtual camera (pixels, metres)."""
-
-    rows: int
-    cols: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    offset: float  # metres behind the gel surface, along sensor -z
-    pixel_size: float  # metres per pixel on the gel
-
-    @classmethod
-    def from_sensor(cls, sensor: dict[str, Any]) -> VirtualCamera:
-        """From a SensorSpec.to_dict() (keys rows, cols, pixel_size, camera_offset)."""
-        try:
-            rows, cols = int(sensor["rows"]), int(sensor["cols"])
-            pixel = float(sensor["pixel_size"])
-            offset = float(sensor.get("camera_offset", 0.02))
-        except (KeyError, TypeError, ValueError):
-            raise TactbenchError(
-                "the dataset has no usable sensor description (rows, cols, pixel_size); "
-                "regenerate it with `tactbench generate`"
-            ) from None
-        f = offset / pixel
-        return cls(rows, cols, f, f, cols / 2.0, rows / 2.0, offset, pixel)
-
-    @property
-    def K(self) -> np.ndarray:  # noqa: N802 - the usual name of the intrinsics matrix
-        """3x3 intrinsics."""
-        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
-
-    def sensor_T_camera(self) -> np.ndarray:
-        """4x4 pose of the camera in the sensor frame (a translation of -offset along z)."""
-        t = np.eye(4)
-        t[2, 3] = -self.offset
-        return t
-
-    def pixel_rays(self) -> np.ndarray:
-        """(H, W, 3) camera-frame ray directions with z = 1 through the pixel centres."""
-        u = (np.arange(self.cols) + 0.5 - self.cx) / self.fx
-        v = (np.arange(self.rows) + 0.5 - self.cy) / self.fy
-        uu, vv = np.meshgrid(u, v)
-        return np.stack([uu, vv, np.ones_like(uu)], axis=-1)
+__all__ = ["TactileObservations", "VirtualCamera"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,7 +29,8 @@ class TactileObservations:
 
     Attributes:
         camera: the virtual camera shared by all touches.
-        perception: how depth/normal/mask were obtained ("oracle" = the simulator's own).
+        perception: how depth/normal/mask were obtained ("oracle" = the simulator's own,
+            else the learned perception's name).
         rgb: (K,H,W,3) uint8 tactile images.
         depth: (K,H,W) float32 virtual-camera z-depth, 0 where no contact.
         mask: (K,H,W) bool pixels with a contact depth (depth > 0).
@@ -107,40 +63,66 @@ class TactileObservations:
     def from_touches(
         cls, touches: TouchSet, sensor: dict[str, Any], perception: str = "oracle"
     ) -> TactileObservations:
-        """Observations of all touches in ``touches`` (use ``touches.head(k)`` for the first k)."""
-        if perception not in PERCEPTIONS:
-            raise TactbenchError(
-                f"unknown perception {perception!r}; choose one of: {', '.join(PERCEPTIONS)}"
-            )
+        """Observations of all touches in ``touches`` (use ``touches.head(k)`` for the first k).
+
+        ``perception="oracle"`` takes the dataset's depth and normal maps; a learned perception
+        ("unet", "mlp-poisson", "<kind>:PATH") sees only ``rgb`` and ``no_contact``, and each
+        touch's contact point is then the mean of its perceived points (the sensor's gel
+        centre when it perceived none).
+        """
+        kind, _ = split_name(perception)
         cam = VirtualCamera.from_sensor(sensor)
         if touches.image_shape != (cam.rows, cam.cols):
             raise TactbenchError(
                 f"touch images are {touches.image_shape[0]}x{touches.image_shape[1]} but the "
                 f"sensor is {cam.rows}x{cam.cols}; the dataset is inconsistent, regenerate it"
             )
-        mask = touches.depth > 0  # the virtual camera's view of the contact (perspective)
-        depth = np.where(mask, touches.depth, 0).astype(np.float32)
+        if kind == "oracle":
+            depth, normal, contact_point = touches.depth, touches.normal, touches.contact_point
+        else:
+            depth, normal, _, _ = perceive_camera(perception, touches.rgb, touches.no_contact,
+                                                  sensor)
+            contact_point = None
+        return cls.from_camera_maps(cam, perception, touches.rgb, depth, normal, touches.pose,
+                                    touches.press_depth, contact_point)
+
+    @classmethod
+    def from_camera_maps(
+        cls, cam: VirtualCamera, perception: str, rgb: np.ndarray, depth: np.ndarray,
+        normal: np.ndarray, pose: np.ndarray, press_depth: np.ndarray,
+        contact_point: np.ndarray | None = None,
+    ) -> TactileObservations:
+        """Observations from per-camera-pixel depth (K,H,W) and sensor-frame normals (K,H,W,3);
+        ``contact_point`` None = the mean of each touch's points."""
+        mask = depth > 0  # the virtual camera's view of the contact (perspective)
+        depth = np.where(mask, depth, 0).astype(np.float32)
         k_idx, r_idx, c_idx = np.nonzero(mask)
-        rot = touches.pose[:, :3, :3]
-        n_pts = np.einsum("nij,nj->ni", rot[k_idx],
-                          touches.normal[k_idx, r_idx, c_idx].astype(np.float64))
+        pose = np.asarray(pose, dtype=np.float64)
+        n_pts = np.einsum("nij,nj->ni", pose[k_idx, :3, :3],
+                          normal[k_idx, r_idx, c_idx].astype(np.float64))
         n_pts /= np.maximum(np.linalg.norm(n_pts, axis=1, keepdims=True), 1e-12)
         n_world = np.zeros((*mask.shape, 3), dtype=np.float32)
         n_world[k_idx, r_idx, c_idx] = n_pts
         cam_pts = cam.pixel_rays()[r_idx, c_idx] * depth[k_idx, r_idx, c_idx, None]
-        world_T_cam = touches.pose @ cam.sensor_T_camera()
+        world_T_cam = pose @ cam.sensor_T_camera()
         world_pts = np.einsum("nij,nj->ni", world_T_cam[k_idx, :3, :3], cam_pts)
         world_pts += world_T_cam[k_idx, :3, 3]
+        if contact_point is None:
+            contact_point = pose[:, :3, 3].copy()
+            count = np.bincount(k_idx, minlength=len(pose))
+            for axis in range(3):
+                total = np.bincount(k_idx, world_pts[:, axis], minlength=len(pose))
+                contact_point[count > 0, axis] = total[count > 0] / count[count > 0]
         return cls(
             camera=cam,
             perception=perception,
-            rgb=touches.rgb,
+            rgb=rgb,
             depth=depth,
             mask=mask,
             normal=n_world,
-            pose=touches.pose.astype(np.float64),
-            contact_point=touches.contact_point.astype(np.float64),
-            press_depth=touches.press_depth,
+            pose=pose,
+            contact_point=np.asarray(contact_point, dtype=np.float64),
+            press_depth=press_depth,
             points=world_pts,
             point_normals=n_pts,
             point_touch=k_idx.astype(np.int64),

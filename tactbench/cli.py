@@ -45,8 +45,11 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         press_depth_range=None if lo == hi else (lo, hi),
         dome=args.dome,
     )
-    config = replace(base, contact=contact, optics=replace(OpticsConfig(), shadows=args.shadows))
-    specs = resolve_shapes(args.shapes, args.per_category)
+    if not 0 <= args.noise <= 50:
+        raise TactbenchError(f"--noise {args.noise} grey levels is outside 0-50; the default is 2")
+    optics = replace(OpticsConfig(), shadows=args.shadows, noise_std=args.noise)
+    config = replace(base, contact=contact, optics=optics)
+    specs = resolve_shapes(args.shapes, args.per_category, args.first_seed)
     out = Path(args.out)
     writable_folder(out.parent, "--out")
     results = generate(specs, config, out, jobs=args.jobs, show_progress=not args.quiet,
@@ -103,6 +106,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if not 1e-4 <= radius <= 2e-2:
         raise TactbenchError(f"--ball-radius {args.ball_radius} is outside 0.1-20 mm")
     out = Path(args.out)
+    if args.presses_out:
+        return _write_presses(args, sensor, radius)
     if args.synthetic:
         table, report = synthetic_calibration(sensor, n_images=args.synthetic, seed=args.seed)
         save_calibration(table, out)
@@ -114,6 +119,34 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     table = calibrate_files([Path(p) for p in args.images], Path(args.background), radius,
                             sensor, out)
     print(f"wrote {out} ({table.bins} bins) from {len(args.images)} images")
+    return 0
+
+
+def _write_presses(args: argparse.Namespace, sensor, radius: float) -> int:
+    """``calibrate --presses-out``: the ball presses as a dataset (for `perception train`)."""
+    from tactbench.dataset import DatasetWriter
+    from tactbench.sensor.calibrate import read_press_images
+    from tactbench.sensor.calibration import load_calibration
+    from tactbench.sensor.presses import presses_from_images, synthetic_presses
+
+    out = Path(args.presses_out)
+    writable_folder(out.parent, "--presses-out")
+    if out.exists():
+        raise TactbenchError(f"{out} exists; use a new --presses-out or delete it")
+    if args.synthetic:
+        table = load_calibration(args.table, sensor)
+        record = synthetic_presses(sensor, table, args.synthetic, args.seed, radius)
+        what = f"{args.synthetic} presses rendered with the {args.table} lookup table"
+    elif args.images and args.background:
+        images, background = read_press_images(args.images, args.background, sensor)
+        record = presses_from_images(images, background, radius, sensor)
+        what = f"{len(images)} ball-press images"
+    else:
+        raise TactbenchError("give ball-press IMAGES and --background, or --synthetic N")
+    settings = {"sensor": sensor.to_dict(), "presses": {"ball_radius": radius, "source": what}}
+    with DatasetWriter(out, settings) as writer:
+        writer.write(record)
+    print(f"wrote {out}: {what}")
     return 0
 
 
@@ -169,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="ci | bench-v1 | comma list of categories | folder or manifest PATH")
     gen.add_argument("--per-category", type=int, default=None,
                      help="objects per category (category lists and named sets)")
+    gen.add_argument("--first-seed", type=int, default=0,
+                     help="first shape seed of a category list (training seeds: 10000+)")
     gen.add_argument("--touches", type=int, default=50, help="touches kept per object")
     gen.add_argument("--max-touches", type=int, default=300, help="cap on touches per object")
     gen.add_argument("--oversample", type=float, default=5.0,
@@ -180,6 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="metres per normalised unit (bbox diagonal), default 0.2")
     gen.add_argument("--dome", action="store_true", help="dome-shaped gel instead of flat")
     gen.add_argument("--shadows", action="store_true", help="render contact shadows")
+    gen.add_argument("--noise", type=float, default=2.0,
+                     help="std of the camera noise, grey levels (default 2)")
     gen.add_argument("--seed", type=int, default=0)
     gen.add_argument("--jobs", type=int, default=1, help="parallel processes (local Ray: CPUs)")
     add_executor_arguments(gen)
@@ -207,6 +244,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fit from N presses rendered with the physical gel model instead")
     cal.add_argument("--seed", type=int, default=0)
     cal.add_argument("--out", default="calibration.npz")
+    cal.add_argument("--presses-out", default=None, metavar="FILE.h5",
+                     help="write the presses as a dataset instead (for `tactbench perception "
+                     "train --kind mlp-poisson --data`); with --synthetic N they are rendered "
+                     "with the simulator's optics and --table")
+    cal.add_argument("--table", default="default",
+                     help="lookup table for synthetic --presses-out (default: the shipped one)")
     cal.set_defaults(func=_cmd_calibrate)
 
     imp = sub.add_parser("import-record",

@@ -19,7 +19,7 @@ from tactbench.executor import ExecutorConfig, TaskLost, run_tasks
 from tactbench.seeding import object_seed
 from tactbench.sensor.calibration import CalibrationTable, load_calibration
 from tactbench.sensor.deformation import DeformationConfig, deform_gel
-from tactbench.sensor.optics import OpticsConfig, render_tactile
+from tactbench.sensor.optics import OpticsConfig, no_contact_frame, render_tactile
 from tactbench.sensor.presets import SensorSpec, get_sensor
 from tactbench.shapes import ObjectSpec, load_object_mesh
 
@@ -85,7 +85,9 @@ def simulate_object(
         )
     gel, rgb = render_touches(contacts.height, contacts.press_depth, sensor, config, calibration,
                               seed)
-    touches = TouchSet.from_contacts(contacts, rgb, gel)
+    # Its own stream, so that the touches are those of a file without the frame (schema v1).
+    frame = no_contact_frame(calibration, sensor, config.optics, np.random.default_rng([seed, 1]))
+    touches = TouchSet.from_contacts(contacts, rgb, gel, frame)
     return ObjectRecord(
         object_id=spec.object_id,
         category=spec.category,

@@ -1,4 +1,4 @@
-"""Read a tactbench HDF5 touch dataset (schema v1) into ObjectRecords.
+"""Read a tactbench HDF5 touch dataset (schema v1 or v2) into ObjectRecords.
 
 Every problem with the file a user passes (missing, not HDF5, corrupt, other format, newer
 schema, unknown object, too many touches asked) raises a one-line TactbenchError.
@@ -21,6 +21,7 @@ from tactbench.dataset.schema import (
     ATTR_SCHEMA_VERSION,
     FORMAT_NAME,
     MESH_GROUP,
+    NO_CONTACT_FIELD,
     NO_SEED,
     OBJECTS_GROUP,
     RESERVED_ROOT_ATTRS,
@@ -111,6 +112,8 @@ def read_object(group: h5py.Group, touches: int | None = None) -> ObjectRecord:
     k = int(a["n_touches"]) if touches is None else touches
     tg = group[TOUCHES_GROUP]
     arrays = {s.name: tg[s.name][:k] for s in TOUCH_FIELDS}
+    if NO_CONTACT_FIELD.name in group:  # schema v2
+        arrays[NO_CONTACT_FIELD.name] = group[NO_CONTACT_FIELD.name][()]
     seed = int(a["seed"])
     return ObjectRecord(
         object_id=_py(a["object_id"]),

@@ -8,12 +8,18 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tactbench.dataset.schema import MESH_FIELDS, NO_SEED, TOUCH_FIELDS, FieldSpec
+from tactbench.dataset.schema import (
+    MESH_FIELDS,
+    NO_CONTACT_FIELD,
+    NO_SEED,
+    TOUCH_FIELDS,
+    FieldSpec,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     import trimesh
@@ -79,6 +85,8 @@ class TouchSet:
         press_depth: (K,) float32 metres the sensor was pressed in.
         contact_area: (K,) float32 m^2 of contact.
         contact_point: (K,3) float64 world-frame point the sensor aimed at (metres).
+        no_contact: (H,W,3) uint8 the sensor's image with nothing touching it (the reference
+            frame learned perception compares each image with); None in schema-v1 files.
     """
 
     rgb: np.ndarray
@@ -91,12 +99,17 @@ class TouchSet:
     press_depth: np.ndarray
     contact_area: np.ndarray
     contact_point: np.ndarray
+    no_contact: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         dims: dict[str, int] = {}
         for spec in TOUCH_FIELDS:
             arr = _coerce("TouchSet", spec, getattr(self, spec.name), dims)
             object.__setattr__(self, spec.name, arr)
+        if self.no_contact is not None:
+            frame = _coerce("TouchSet", NO_CONTACT_FIELD, np.asarray(self.no_contact)[None], dims,
+                            lead="1")
+            object.__setattr__(self, "no_contact", frame[0])
 
     def __len__(self) -> int:
         return int(self.rgb.shape[0])
@@ -108,23 +121,25 @@ class TouchSet:
 
     @classmethod
     def from_contacts(cls, contacts: Any, rgb: np.ndarray | None = None,
-                      gel: np.ndarray | None = None) -> TouchSet:
+                      gel: np.ndarray | None = None,
+                      no_contact: np.ndarray | None = None) -> TouchSet:
         """The touches of a :class:`~tactbench.contact.Contacts` with their images ``rgb``
-        (K, H, W, 3) uint8 and gel maps ``gel`` (K, H, W) metres; None: black images and the
-        object's height maps (geometry-only tests and tools)."""
+        (K, H, W, 3) uint8, gel maps ``gel`` (K, H, W) metres and the no-contact frame
+        (H, W, 3) uint8; None: black images and the object's height maps (geometry-only tests
+        and tools), no frame."""
         c = contacts
         if rgb is None:
             rgb = np.zeros((*c.height.shape, 3), np.uint8)
         return cls(rgb=rgb, height=c.height, gel=c.height if gel is None else gel,
                    depth=c.depth, normal=c.normal, mask=c.mask, pose=c.pose,
                    press_depth=c.press_depth, contact_area=c.contact_area,
-                   contact_point=c.contact_point)
+                   contact_point=c.contact_point, no_contact=no_contact)
 
     def head(self, k: int) -> TouchSet:
         """The first ``k`` touches (all of them when k >= len); k must be >= 0."""
         if k < 0:
             raise ValueError(f"head(k) needs k >= 0, got {k}")
-        return TouchSet(**{f.name: getattr(self, f.name)[:k] for f in fields(self)})
+        return replace(self, **{s.name: getattr(self, s.name)[:k] for s in TOUCH_FIELDS})
 
     @classmethod
     def empty(cls, rows: int, cols: int) -> TouchSet:

@@ -1,4 +1,4 @@
-"""HDF5 schema v1 of a tactbench touch dataset: names, dtypes, shapes, units and JSON attributes.
+"""HDF5 schema v2 of a tactbench touch dataset: names, dtypes, shapes, units and JSON attributes.
 
 The layout is documented for users in ``docs/dataset.md``; this module is its single source of
 truth in code (the writer, the reader and the record validation all use these tables).
@@ -16,7 +16,7 @@ import numpy as np
 
 FORMAT_NAME = "tactbench-touches"
 PART_FORMAT_NAME = "tactbench-touches-part"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # v2 adds the no-contact frame; v1 files stay readable
 
 # Root attributes written by the writer itself.
 ATTR_FORMAT = "format"
@@ -87,6 +87,10 @@ TOUCH_FIELDS: tuple[FieldSpec, ...] = (
     _f("contact_point", np.float64, (3,), "m", "world", False),
 )
 TOUCH_FIELD_NAMES = tuple(f.name for f in TOUCH_FIELDS)
+
+# /objects/<id>/no_contact (schema v2): the sensor's image with nothing touching it, as a real
+# sensor gives it and as learned perception needs it; one (H, W, 3) frame, no leading axis.
+NO_CONTACT_FIELD = _f("no_contact", np.uint8, ("H", "W", 3), "", "image", True)
 
 # Arrays under /objects/<id>/mesh; the leading axis is V (vertices) or F (faces).
 MESH_FIELDS: tuple[FieldSpec, ...] = (

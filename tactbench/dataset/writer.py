@@ -45,6 +45,7 @@ from tactbench.dataset.schema import (
     GZIP_LEVEL,
     MESH_FIELDS,
     MESH_GROUP,
+    NO_CONTACT_FIELD,
     NO_SEED,
     OBJECTS_GROUP,
     PART_FORMAT_NAME,
@@ -64,12 +65,13 @@ from tactbench.errors import TactbenchError, short_reason
 WRITE_FIX = "use a new --out or delete it"
 
 
-def _put(group: h5py.Group, spec: FieldSpec, arr: np.ndarray) -> None:
+def _put(group: h5py.Group, spec: FieldSpec, arr: np.ndarray, stack: bool = True) -> None:
     data = arr.astype(spec.file_dtype, copy=False)
     kwargs: dict[str, Any] = {}
     if spec.image and data.shape[0] > 0:
-        kwargs = dict(chunks=(1, *data.shape[1:]), compression="gzip",
-                      compression_opts=GZIP_LEVEL, shuffle=True)
+        chunks = (1, *data.shape[1:]) if stack else data.shape
+        kwargs = dict(chunks=chunks, compression="gzip", compression_opts=GZIP_LEVEL,
+                      shuffle=True)
     ds = group.create_dataset(spec.name, data=data, track_times=False, **kwargs)
     ds.attrs["units"] = spec.units
     ds.attrs["frame"] = spec.frame
@@ -93,6 +95,8 @@ def write_object_group(parent: h5py.Group, record: ObjectRecord) -> h5py.Group:
     touches = g.create_group(TOUCHES_GROUP)
     for spec in TOUCH_FIELDS:
         _put(touches, spec, getattr(record.touches, spec.name))
+    if record.touches.no_contact is not None:
+        _put(g, NO_CONTACT_FIELD, record.touches.no_contact, stack=False)
     return g
 
 

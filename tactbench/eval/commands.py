@@ -39,7 +39,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--ablate", action="append", default=[], metavar="touches=20,40,all",
                    help="also evaluate these settings and write the ablation table")
     p.add_argument("--objects", default=None, help="comma-separated subset of object ids")
-    p.add_argument("--perception", default="oracle", help="how touches become geometry")
+    p.add_argument("--perception", default="oracle",
+                   help="how touches become geometry: oracle (the simulator's exact maps), "
+                   "unet or mlp-poisson (from the tactile images), or KIND:PATH (your weights)")
     p.add_argument("--points", type=int, default=2048, help="surface samples per mesh")
     p.add_argument("--tau", type=float, default=0.01, help="F-score threshold (normalised)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -138,7 +140,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         count[0] += 1
         what = (f"EMD {res['metrics']['emd']:.4f}" if res["status"] == "ok"
                 else f"FAILED: {res['failure']}")
-        log(f"[{count[0]}/{len(todo)}] {job.method} t{runner.touches_label(job.touches)} "
+        log(f"[{count[0]}/{len(todo)}] {job.label} t{runner.touches_label(job.touches)} "
             f"{job.object_id}: {what} ({res['runtime_s']['reconstruct']:.1f} s)")
 
     try:
@@ -150,7 +152,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     results = runner.collect(all_jobs)
     df = report.results_frame(results)
     labels = [runner.touches_label(t) for t in touches]
-    made = report.write_tables(df, out, methods, labels)
+    columns = [runner.column_label(m, args.perception) for m in methods]
+    made = report.write_tables(df, out, columns, labels)
     print(tables.to_markdown(made[f"table1_t{labels[0]}_emd"]), end="")
     if len(labels) > 1:
         print()
@@ -166,7 +169,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
                                  for c in {r["category"] for r in sub}})
                 gts = {oid: ds.read(oid, 0).mesh_world() for oid in firsts}
                 png = out / "figures" / f"t{label}.png"
-                report.write_figure(sub, gts, png, methods, out)
+                report.write_figure(sub, gts, png, columns, out)
                 log(f"figure: {png}")
     log(f"tables: {out / 'tables'}  ({len(results)} results, {n_failed} failed)")
     return 0

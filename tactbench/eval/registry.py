@@ -24,12 +24,22 @@ from typing import Any
 from tactbench.errors import TactbenchError
 
 GROUP = "tactbench.methods"
+PERCEPTION_GROUP = "tactbench.perception"
 
 
 def installed() -> dict[str, EntryPoint]:
     """Entry points of the installed methods, by name (sorted)."""
     eps = entry_points(group=GROUP)
     return {ep.name: ep for ep in sorted(eps, key=lambda e: e.name)}
+
+
+def perceive(name: str, touches: Any, sensor: dict[str, Any]) -> tuple[Any, Any, Any]:
+    """Camera-view (depth, normal, mask) of a TouchSet by the installed perception ``name``."""
+    eps = sorted(entry_points(group=PERCEPTION_GROUP), key=lambda e: e.name)
+    if not eps:
+        raise TactbenchError(f"no perception is installed (entry-point group {PERCEPTION_GROUP})"
+                             "; `pip install -e .` registers the built-in ones")
+    return eps[0].load()(name, touches, sensor)
 
 
 def _fix() -> str:

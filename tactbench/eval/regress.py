@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from tactbench.errors import TactbenchError
-from tactbench.eval.runner import read_result, software_versions
+from tactbench.eval.runner import read_result, result_column, software_versions
 from tactbench.eval.tables import METRICS
 from tactbench.outputs import atomic_write
 
@@ -63,7 +63,7 @@ def load_results(results_dir: Path, touches: str, profile: str) -> dict[tuple[st
         res = read_result(path)
         if res is None or "method" not in res or res.get("profile") != profile:
             continue
-        out[(res["method"], res["object_id"])] = res
+        out[(result_column(res), res["object_id"])] = res
     return out
 
 

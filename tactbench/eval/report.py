@@ -10,6 +10,7 @@ import trimesh
 
 from tactbench.eval import tables
 from tactbench.eval.metrics import METRIC_NAMES, normalisation, to_normalised
+from tactbench.eval.runner import result_column
 from tactbench.outputs import atomic_write
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -25,7 +26,7 @@ def results_frame(results: list[dict[str, Any]]) -> pd.DataFrame:
     for r in results:
         m = r.get("metrics") or {}
         rows.append({
-            "object_id": r["object_id"], "category": r["category"], "method": r["method"],
+            "object_id": r["object_id"], "category": r["category"], "method": result_column(r),
             "touches": str(r["touches"]), "profile": r["profile"], "status": r["status"],
             "failure": r.get("failure"),
             **{k: (float("nan") if m.get(k) is None else float(m[k])) for k in METRIC_NAMES},
@@ -83,7 +84,7 @@ def write_figure(results: list[dict[str, Any]], gt_meshes: dict[str, trimesh.Tri
     by_obj: dict[str, dict[str, dict[str, Any]]] = {}
     cats: dict[str, str] = {}
     for r in results:
-        by_obj.setdefault(r["object_id"], {})[r["method"]] = r
+        by_obj.setdefault(r["object_id"], {})[result_column(r)] = r
         cats.setdefault(r["category"], r["object_id"])
         cats[r["category"]] = min(cats[r["category"]], r["object_id"])
     rows = []

@@ -54,6 +54,26 @@ class Job:
     out: str = "results"
     overrides: tuple[tuple[str, str], ...] = ()  # --set KEY=VALUE on the method config
 
+    @property
+    def label(self) -> str:
+        """The results column (and folder) of this job: see :func:`column_label`."""
+        return column_label(self.method, self.perception)
+
+
+def column_label(method: str, perception: str) -> str:
+    """``method`` with the oracle perception, ``method@kind`` with a learned one
+    (``method@kind-<hash>`` for a user's weights file ``kind:PATH``)."""
+    if perception == "oracle":
+        return method
+    kind, _, path = perception.partition(":")
+    return f"{method}@{kind}" + (f"-{hashlib.sha256(path.encode()).hexdigest()[:6]}"
+                                 if path else "")
+
+
+def result_column(result: dict[str, Any]) -> str:
+    """The column a stored result belongs to (results before perception: its method)."""
+    return str(result.get("column", result["method"]))
+
 
 def touches_label(touches: int | None) -> str:
     return "all" if touches is None else str(int(touches))
@@ -69,10 +89,10 @@ def parse_touches(text: str) -> int | None:
     raise TactbenchError(f"touches must be a positive whole number or 'all', got {text!r}")
 
 
-def result_paths(out: str | Path, method: str, touches: int | None, object_id: str
+def result_paths(out: str | Path, column: str, touches: int | None, object_id: str
                  ) -> tuple[Path, Path]:
-    """(json, ply) paths of one job's result."""
-    d = Path(out) / method / f"t{touches_label(touches)}"
+    """(json, ply) paths of one job's result (``column``: see :func:`column_label`)."""
+    d = Path(out) / column / f"t{touches_label(touches)}"
     return d / f"{object_id}.json", d / f"{object_id}.ply"
 
 
@@ -135,7 +155,7 @@ def read_result(path: Path) -> dict[str, Any] | None:
 
 def is_done(job: Job, key: dict[str, Any]) -> bool:
     """True when the job's JSON exists with this key (and its mesh, when it has one)."""
-    jpath, ppath = result_paths(job.out, job.method, job.touches, job.object_id)
+    jpath, ppath = result_paths(job.out, job.label, job.touches, job.object_id)
     res = read_result(jpath)
     if res is None or res.get("key") != key:
         return False
@@ -240,6 +260,7 @@ def _result_dict(job: Job, data: JobInput, cfg_dict: dict[str, Any], failure: st
         "category": record.category,
         "prompt": record.prompt,
         "method": job.method,
+        "column": job.label,
         "profile": job.profile,
         "method_config": _jsonable(cfg_dict),
         "seed": object_seed(job.seed, job.object_id),
@@ -255,7 +276,7 @@ def _result_dict(job: Job, data: JobInput, cfg_dict: dict[str, Any], failure: st
         },
         "metric_config": job.metric.to_dict(),
         "runtime_s": runtime,
-        "mesh": result_paths(job.out, job.method, job.touches, job.object_id)[1].name
+        "mesh": result_paths(job.out, job.label, job.touches, job.object_id)[1].name
         if n_faces else None,
         "n_faces": None if n_faces is None else int(n_faces),
         "notes": notes,
@@ -269,7 +290,7 @@ def _result_dict(job: Job, data: JobInput, cfg_dict: dict[str, Any], failure: st
 
 def store_result(job: Job, result: dict[str, Any], ply: bytes | None) -> None:
     """Write the mesh, then the JSON (the commit marker), both atomically (the driver only)."""
-    jpath, ppath = result_paths(job.out, job.method, job.touches, job.object_id)
+    jpath, ppath = result_paths(job.out, job.label, job.touches, job.object_id)
     jpath.unlink(missing_ok=True)  # never pair an old JSON with a new mesh,
     ppath.unlink(missing_ok=True)  # nor leave an old mesh beside a new result
     if ply is not None:
@@ -340,6 +361,9 @@ def plan(data: str, methods: list[str], touches: list[int | None], profile: str,
         for oid in objects or ids:
             if oid in ds:
                 ds.check(oid)
+        if ids:  # an unknown perception, missing weights or frames stop here, before any job
+            first = ds.read(ids[0], min(1, ds.n_touches(ids[0])))
+            registry.perceive(perception, first.touches, ds.sensor)
         stored = {oid: ds.n_touches(oid) for oid in ids}
         digests = {oid: ds.stored_digest(oid) for oid in ids}
         path = str(ds.path)
@@ -382,7 +406,7 @@ def collect(jobs: list[Job]) -> list[dict[str, Any]]:
     """The result dicts of ``jobs`` that exist on disk (in job order)."""
     out = []
     for job in jobs:
-        res = read_result(result_paths(job.out, job.method, job.touches, job.object_id)[0])
+        res = read_result(result_paths(job.out, job.label, job.touches, job.object_id)[0])
         if res is not None:
             out.append(res)
     return out

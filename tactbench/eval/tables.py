@@ -155,9 +155,13 @@ def format_cell(table: Table, i: int, j: int, pm: str = "±") -> str:
 def caption(table: Table) -> str:
     spec = table.spec
     direction = "lower is better" if spec.lower_is_better else "higher is better"
+    learned = sorted({c.split("@", 1)[1] for c in table.columns if "@" in c})
+    seen = ("perception: oracle (the simulator's exact depth and normals)" if not learned else
+            "a plain method name uses the oracle perception (the simulator's exact depth and "
+            f"normals); method@{'/'.join(learned)} perceives them from the tactile images")
     return (
         f"{spec.label} ({direction}); mean ± std over objects, best per row in bold; "
-        "failed objects are excluded from the numbers and counted."
+        f"failed objects are excluded from the numbers and counted; {seen}."
     )
 
 

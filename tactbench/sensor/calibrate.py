@@ -301,9 +301,9 @@ def _read_rgb(path: Path) -> np.ndarray:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
-def calibrate_files(image_paths: list[Path], background_path: Path, ball_radius_m: float,
-                    sensor: SensorSpec, out: Path) -> CalibrationTable:
-    """Fit a table from PNG/JPG ball-press files and write it to ``out`` (.npz)."""
+def read_press_images(image_paths: Sequence[str | Path], background_path: str | Path,
+                      sensor: SensorSpec) -> tuple[list[np.ndarray], np.ndarray]:
+    """Ball-press images and the no-contact frame (RGB uint8), checked against the sensor."""
     background = _read_rgb(Path(background_path))
     if background.shape[:2] != (sensor.rows, sensor.cols):
         raise TactbenchError(
@@ -317,6 +317,13 @@ def calibrate_files(image_paths: list[Path], background_path: Path, ball_radius_
             raise TactbenchError(f"image {p} is {img.shape[1]}x{img.shape[0]} px, the background "
                                  f"{background.shape[1]}x{background.shape[0]}; use one sensor")
         images.append(img)
+    return images, background
+
+
+def calibrate_files(image_paths: list[Path], background_path: Path, ball_radius_m: float,
+                    sensor: SensorSpec, out: Path) -> CalibrationTable:
+    """Fit a table from PNG/JPG ball-press files and write it to ``out`` (.npz)."""
+    images, background = read_press_images(image_paths, background_path, sensor)
     try:
         table = fit_calibration(images, background, ball_radius_m, sensor)
     except TactbenchError as err:

@@ -200,3 +200,11 @@ def render_tactile(gel_height: np.ndarray, calib: CalibrationTable, sensor: Sens
             image += gaussian_noise(rng, image.shape, config.noise_std)
     np.maximum(image, 0.0, out=image)
     return cv2.convertScaleAbs(image)  # rounds and saturates at 255
+
+
+def no_contact_frame(calib: CalibrationTable, sensor: SensorSpec, config: OpticsConfig,
+                     rng: np.random.Generator | None) -> np.ndarray:
+    """(H, W, 3) uint8 image of the undeformed gel (background and camera noise), the frame a
+    real sensor records before a touch and learned perception compares each touch with."""
+    flat = np.zeros((sensor.rows, sensor.cols), dtype=np.float32)
+    return render_tactile(flat, calib, sensor, config, rng)

@@ -21,7 +21,7 @@ from tactbench.shapes.files import (
     specs_from_manifest,
 )
 from tactbench.shapes.normalize import normalize_mesh, validate_mesh
-from tactbench.shapes.procedural import CATEGORIES, make_shape
+from tactbench.shapes.procedural import CATEGORIES, PRIOR_CATEGORIES, make_shape
 from tactbench.shapes.specs import PROCEDURAL, ObjectSpec, procedural_spec
 
 TRAIN_SEED_START = 10000
@@ -35,8 +35,8 @@ def train_seeds() -> range:
     return range(TRAIN_SEED_START, TRAIN_SEED_STOP)
 
 
-def _procedural(categories: list[str], n: int) -> list[ObjectSpec]:
-    return [procedural_spec(c, s) for c in categories for s in range(n)]
+def _procedural(categories: list[str], n: int, first_seed: int = 0) -> list[ObjectSpec]:
+    return [procedural_spec(c, s) for c in categories for s in range(first_seed, first_seed + n)]
 
 
 def object_set(name: str) -> list[ObjectSpec]:
@@ -58,12 +58,14 @@ def _truncate(specs: list[ObjectSpec], per_category: int | None) -> list[ObjectS
     return out
 
 
-def resolve_shapes(arg: str, per_category: int | None = None) -> list[ObjectSpec]:
+def resolve_shapes(arg: str, per_category: int | None = None,
+                   first_seed: int = 0) -> list[ObjectSpec]:
     """Objects named by a ``--shapes`` argument.
 
     ``arg`` is a named set ("ci", "bench-v1"), a comma list of categories ("bottle,mug":
-    seeds 0..N-1 each, N = ``per_category`` or 10), a folder of meshes, a mesh file, or a
-    .csv / .json manifest. ``per_category`` keeps at most that many objects per category
+    seeds ``first_seed`` .. ``first_seed`` + N - 1 each, N = ``per_category`` or 10; any of
+    the twelve categories, the six extra ones included), a folder of meshes, a mesh file, or
+    a .csv / .json manifest. ``per_category`` keeps at most that many objects per category
     (for named sets, folders and manifests).
     """
     if per_category is not None and (
@@ -83,14 +85,16 @@ def resolve_shapes(arg: str, per_category: int | None = None) -> list[ObjectSpec
     if arg in OBJECT_SETS:
         return _truncate(object_set(arg), per_category)
     tokens = [t.strip().lower() for t in arg.split(",")]
-    if all(t in CATEGORIES for t in tokens):
+    if all(t in PRIOR_CATEGORIES for t in tokens):
         n = DEFAULT_PER_CATEGORY if per_category is None else int(per_category)
-        if n > TRAIN_SEED_START:
+        if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed < 0:
+            raise TactbenchError(f"the first seed must be a whole number >= 0, got {first_seed}")
+        if first_seed < TRAIN_SEED_START < first_seed + n:
             raise TactbenchError(
-                f"{n} objects per category would reach the training seeds "
-                f"({TRAIN_SEED_START}+); use at most {TRAIN_SEED_START}"
+                f"seeds {first_seed}..{first_seed + n - 1} would reach the training seeds "
+                f"({TRAIN_SEED_START}+); ask for fewer objects or start at {TRAIN_SEED_START}"
             )
-        return _procedural(list(dict.fromkeys(tokens)), n)
+        return _procedural(list(dict.fromkeys(tokens)), n, first_seed)
     path = Path(arg).expanduser()
     if path.is_dir():
         return _truncate(specs_from_folder(path), per_category)
@@ -99,11 +103,11 @@ def resolve_shapes(arg: str, per_category: int | None = None) -> list[ObjectSpec
             return _truncate(specs_from_manifest(path), per_category)
         return specs_from_file(path)
     if re.fullmatch(r"[A-Za-z0-9_\-, ]+", arg) and not any(c in arg for c in "/\\."):
-        unknown = [t for t in tokens if t not in CATEGORIES]
+        unknown = [t for t in tokens if t not in PRIOR_CATEGORIES]
         raise TactbenchError(
             f"unknown shape category {', '.join(repr(u) for u in unknown)}; valid categories "
-            f"are {', '.join(CATEGORIES)} (or a named set {', '.join(OBJECT_SETS)}, a folder or "
-            "a manifest)"
+            f"are {', '.join(PRIOR_CATEGORIES)} (or a named set {', '.join(OBJECT_SETS)}, a "
+            "folder or a manifest)"
         )
     raise TactbenchError(
         f"shapes path {arg} does not exist; give an existing folder, mesh file or manifest, "

@@ -50,7 +50,8 @@ class ObjectSpec:
 
 def procedural_spec(category: str, seed: int) -> ObjectSpec:
     """Spec of ``make_shape(category, seed)``, with id ``<category>-<seed:04d>``."""
-    return ObjectSpec(f"{category}-{seed:04d}", category, PROMPTS[category], PROCEDURAL, seed, None)
+    return ObjectSpec(f"{category}-{seed:04d}", category, prompt_for(category), PROCEDURAL, seed,
+                      None)
 
 
 def prompt_for(category: str) -> str:

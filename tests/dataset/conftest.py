@@ -37,6 +37,7 @@ def synth_record(object_id: str, k: int = 3, rows: int = ROWS, cols: int = COLS,
         press_depth=rng.uniform(5e-4, 2e-3, size=k).astype(np.float32),
         contact_area=rng.uniform(1e-6, 2e-5, size=k).astype(np.float32),
         contact_point=rng.normal(scale=0.1, size=(k, 3)),
+        no_contact=rng.integers(90, 110, size=(rows, cols, 3), dtype=np.uint8),
     )
     verts = rng.uniform(-0.5, 0.5, size=(40, 3))
     faces = rng.integers(0, 40, size=(60, 3)).astype(np.int32)
@@ -66,6 +67,9 @@ def assert_same_record(a: ObjectRecord, b: ObjectRecord) -> None:
         assert x.dtype == y.dtype and np.array_equal(x, y), name
     for name in a.touches.__dataclass_fields__:
         x, y = getattr(a.touches, name), getattr(b.touches, name)
+        if x is None or y is None:
+            assert x is None and y is None, name
+            continue
         assert x.dtype == y.dtype and x.shape == y.shape, name
         assert np.array_equal(x, y), name
 

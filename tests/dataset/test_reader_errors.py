@@ -66,9 +66,9 @@ def test_other_hdf5_formats(tmp_path):
 
 def test_newer_schema(dataset_path):
     with h5py.File(dataset_path, "r+") as f:
-        f.attrs["schema_version"] = np.int64(2)
+        f.attrs["schema_version"] = np.int64(3)
     msg = _error(dataset_path)
-    assert msg == (f"{dataset_path} uses dataset schema v2 but this tactbench reads up to v1; "
+    assert msg == (f"{dataset_path} uses dataset schema v3 but this tactbench reads up to v2; "
                    f"upgrade tactbench")
     with h5py.File(dataset_path, "r+") as f:
         del f.attrs["schema_version"]

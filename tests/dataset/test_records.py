@@ -21,7 +21,8 @@ def test_dtypes_and_coercion(make_record):
     assert len(ts) == 3 and ts.image_shape == (24, 32)
     want = {"rgb": np.uint8, "height": np.float32, "gel": np.float32, "depth": np.float32,
             "normal": np.float32, "mask": np.bool_, "pose": np.float64,
-            "press_depth": np.float32, "contact_area": np.float32, "contact_point": np.float64}
+            "press_depth": np.float32, "contact_area": np.float32, "contact_point": np.float64,
+            "no_contact": np.uint8}
     assert {k: v.dtype for k, v in _fields(ts).items()} == {k: np.dtype(v) for k, v in want.items()}
     f = _fields(ts)
     f["height"] = f["height"].astype(np.float64)  # float64 input is cast to the schema float32
@@ -84,7 +85,8 @@ def test_head(make_record):
         assert len(h) == min(k, 5)
         for name, arr in _fields(h).items():
             full = getattr(ts, name)
-            assert np.array_equal(arr, full[:k]) and arr.dtype == full.dtype
+            want = full if name == "no_contact" else full[:k]  # one frame, not per touch
+            assert np.array_equal(arr, want) and arr.dtype == full.dtype
     with pytest.raises(ValueError):
         ts.head(-1)
 

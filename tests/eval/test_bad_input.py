@@ -200,3 +200,16 @@ def test_a_full_disk_during_eval_keeps_the_finished_results(tiny_dataset, tmp_pa
     assert main(argv) == 0
     assert len(list((tmp_path / "res").rglob("*.json"))) == 6 >= kept
     assert not list((tmp_path / "res").rglob(".*.tmp"))
+
+
+@pytest.mark.parametrize("perception, fragment", [
+    ("orcale", "unknown perception 'orcale'; choose one of: oracle, unet, mlp-poisson"),
+    ("unet", "no unet weights for sensor tiny-mini at"),
+    ("unet:/nonexistent/w.pt", "no unet weights for sensor tiny-mini at /nonexistent/w.pt"),
+    ("oracle:/w.pt", "the oracle perception takes no weights"),
+])
+def test_a_perception_that_cannot_run_stops_before_any_job(tiny_dataset, tmp_path, capsys,
+                                                          perception, fragment):
+    argv = eval_argv(tiny_dataset, tmp_path / "res", "--perception", perception)
+    one_line_error(capsys, argv, fragment)
+    assert not list((tmp_path / "res").rglob("*.json"))

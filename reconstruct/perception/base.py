@@ -1,0 +1,55 @@
+"""What a perception returns, and what every perception checks of its input.
+
+A perception turns tactile images into geometry on the gel grid (see ``camera.py``): the
+object's indentation, unit normals and the contact mask per image pixel. It reads only the
+images and the sensor's no-contact frame, never a dataset's depth, normal, height or gel arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from tactbench.errors import TactbenchError
+
+
+@dataclass(frozen=True, eq=False)
+class GelGeometry:
+    """Perceived geometry of K touches on the gel grid.
+
+    Attributes:
+        height: (K, H, W) float32 indentation of the object into the gel, metres (>= 0).
+        mask: (K, H, W) bool contact pixels.
+        normal: (K, H, W, 3) float32 unit outward normals in the sensor frame (z < 0).
+    """
+
+    height: np.ndarray
+    mask: np.ndarray
+    normal: np.ndarray
+
+
+class Perception(Protocol):
+    """Images -> gel-grid geometry for one sensor (``pixel_size`` metres per pixel)."""
+
+    name: str
+
+    def __call__(self, rgb: np.ndarray, no_contact: np.ndarray) -> GelGeometry: ...
+
+
+def check_images(rgb: np.ndarray, no_contact: np.ndarray | None, rows: int, cols: int) -> None:
+    """Raise a one-line TactbenchError unless the images fit the sensor and a frame is given."""
+    if no_contact is None:
+        raise TactbenchError(
+            "learned perception needs the sensor's no-contact frame, which this dataset lacks "
+            "(schema v1); regenerate it with `tactbench generate` or use --perception oracle"
+        )
+    rgb = np.asarray(rgb)
+    if rgb.dtype != np.uint8 or rgb.ndim != 4 or rgb.shape[1:] != (rows, cols, 3):
+        raise TactbenchError(f"tactile images must be (K, {rows}, {cols}, 3) uint8, got "
+                             f"{rgb.shape} {rgb.dtype}; the perception was made for another "
+                             "sensor")
+    if np.asarray(no_contact).shape != (rows, cols, 3):
+        raise TactbenchError(f"the no-contact frame is {np.asarray(no_contact).shape}, the "
+                             f"sensor's images are ({rows}, {cols}, 3)")

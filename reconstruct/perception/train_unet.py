@@ -1,0 +1,224 @@
+"""Training of the perception U-Net on simulated touches (datasets written by tactbench).
+
+Targets come from the datasets' oracle arrays (this is the only place learned perception sees
+them): the object's indentation ``height`` (mm), the contact ``mask`` and the surface normals
+brought from the camera view onto the gel grid. Losses (per pixel): 0.1 x L1(height in mm) +
+1.0 x (1 - cos) of the normals on contact pixels + 5.0 x BCE(mask); AdamW, cosine schedule.
+Each step draws ``batch`` random crops, most centred on a contact pixel; the step's crops come
+from a generator seeded by (seed, step), so a resumed run draws the same crops as an
+uninterrupted one. A checkpoint is written every ``checkpoint_every`` steps.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F  # noqa: N812
+
+from reconstruct.perception.camera import gel_view
+from reconstruct.perception.unet import TactileUNet, UNetConfig, input_channels
+from reconstruct.virtual_camera import VirtualCamera
+from tactbench.dataset import open_dataset
+from tactbench.errors import TactbenchError
+
+HOLDOUT_EVERY = 10  # objects whose seed % 10 == 9 are held out for validation
+
+
+@dataclass(frozen=True)
+class UNetTrainConfig:
+    """Settings of :func:`train_unet`.
+
+    Attributes:
+        net: the network's shape.
+        steps: optimiser steps.
+        batch: crops per step.
+        crop: crop edge in image pixels (even).
+        lr, weight_decay: AdamW settings (cosine decay of lr to 0 over ``steps``).
+        loss_height, loss_normal, loss_mask: loss weights (height in mm).
+        contact_crops: fraction of crops centred on a random contact pixel (else anywhere).
+        checkpoint_every: steps between checkpoints.
+        seed: seed of the initial weights and of every step's crops.
+    """
+
+    net: UNetConfig = field(default_factory=UNetConfig)
+    steps: int = 3000
+    batch: int = 12
+    crop: int = 128
+    lr: float = 1e-3
+    weight_decay: float = 1e-2
+    loss_height: float = 0.1
+    loss_normal: float = 1.0
+    loss_mask: float = 5.0
+    contact_crops: float = 0.75
+    checkpoint_every: int = 100
+    seed: int = 0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True, eq=False)
+class TouchImages:
+    """Training touches on the gel grid: images and oracle targets (N touches, M frames)."""
+
+    rgb: np.ndarray  # (N, H, W, 3) uint8
+    frame: np.ndarray  # (N,) index into no_contact
+    no_contact: np.ndarray  # (M, H, W, 3) uint8
+    height_mm: np.ndarray  # (N, H, W) float16
+    mask: np.ndarray  # (N, H, W) bool
+    normal: np.ndarray  # (N, H, W, 3) int8, unit normal x 127
+    holdout: np.ndarray  # (N,) bool
+
+    def __len__(self) -> int:
+        return len(self.rgb)
+
+
+def load_touch_images(paths: Sequence[Path], sensor: str | None = None) -> TouchImages:
+    """All touches of the datasets ``paths`` (schema v2, one sensor) as training arrays."""
+    rgb, frame, frames, height, mask, normal, holdout = [], [], [], [], [], [], []
+    for path in paths:
+        with open_dataset(path) as ds:
+            name = ds.sensor.get("name")
+            if sensor is not None and name != sensor:
+                raise TactbenchError(f"{path} holds touches of sensor {name}, not {sensor}; "
+                                     "train one perception per sensor")
+            sensor = name
+            cam = VirtualCamera.from_sensor(ds.sensor)
+            for oid in ds.object_ids:
+                rec = ds.read(oid)
+                t = rec.touches
+                if t.no_contact is None:
+                    raise TactbenchError(f"{path} has no no-contact frames (schema v1); "
+                                         "regenerate it with this tactbench")
+                frames.append(t.no_contact)
+                for k in range(len(t)):
+                    rgb.append(t.rgb[k])
+                    frame.append(len(frames) - 1)
+                    height.append((t.height[k] * 1e3).astype(np.float16))
+                    mask.append(t.mask[k])
+                    n = gel_view(t.normal[k], t.height[k], cam)
+                    normal.append(np.round(n * 127).astype(np.int8))
+                    holdout.append(rec.seed is not None and rec.seed % HOLDOUT_EVERY == 9)
+    if not rgb:
+        raise TactbenchError("the training datasets hold no touches")
+    return TouchImages(np.stack(rgb), np.array(frame), np.stack(frames), np.stack(height),
+                       np.stack(mask), np.stack(normal), np.array(holdout))
+
+
+def _crops(data: TouchImages, idx: np.ndarray, config: UNetTrainConfig,
+           rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+    """Input (B, 8, c, c) and targets of random crops of the touches ``idx``."""
+    h, w = data.rgb.shape[1:3]
+    c = config.crop
+    xs, hs, ns, ms = [], [], [], []
+    for i in idx:
+        rows, cols = np.nonzero(data.mask[i])
+        if len(rows) and rng.random() < config.contact_crops:
+            j = rng.integers(len(rows))
+            r0, c0 = rows[j] - c // 2 + rng.integers(-c // 4, c // 4 + 1), cols[j] - c // 2
+        else:
+            r0, c0 = rng.integers(0, h - c + 1), rng.integers(0, w - c + 1)
+        r0, c0 = int(np.clip(r0, 0, h - c)), int(np.clip(c0, 0, w - c))
+        win = (slice(r0, r0 + c), slice(c0, c0 + c))
+        full = input_channels(data.rgb[i][None], data.no_contact[data.frame[i]])
+        xs.append(full[0, :, win[0], win[1]])
+        hs.append(torch.from_numpy(data.height_mm[i][win].astype(np.float32)))
+        ns.append(torch.from_numpy(data.normal[i][win].astype(np.float32) / 127.0))
+        ms.append(torch.from_numpy(data.mask[i][win].astype(np.float32)))
+    return (torch.stack(xs), torch.stack(hs)[:, None], torch.stack(ns).permute(0, 3, 1, 2),
+            torch.stack(ms)[:, None])
+
+
+def unet_losses(out: torch.Tensor, height: torch.Tensor, normal: torch.Tensor,
+                mask: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The three per-pixel losses of a batch (network output as TactileUNet returns it)."""
+    cos = (out[:, 1:4] * normal).sum(1, keepdim=True)
+    on = mask.sum().clamp_min(1.0)
+    return {
+        "height": (out[:, :1] - height).abs().mean(),
+        "normal": ((1.0 - cos) * mask).sum() / on,
+        "mask": F.binary_cross_entropy_with_logits(out[:, 4:], mask),
+    }
+
+
+def _save(path: Path, payload: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+
+
+def train_unet(data: TouchImages, config: UNetTrainConfig, checkpoint: Path,
+               progress: Callable[[int, dict[str, float]], None] | None = None) -> dict:
+    """Train (or resume from ``checkpoint``) and return the final checkpoint payload.
+
+    The payload holds ``state_dict``, ``net`` (UNetConfig dict), ``train`` (this config),
+    ``step``, ``losses`` (the mean loss terms between checkpoints) and ``seconds`` (training
+    wall time). ``progress(step, losses)`` is called after each checkpoint.
+    """
+    torch.manual_seed(config.seed)
+    model = TactileUNet(config.net)
+    opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: 0.5 * (1.0 + math.cos(math.pi * min(s, config.steps) / config.steps)))
+    state = {"step": 0, "losses": [], "seconds": 0.0}
+    if checkpoint.is_file():
+        saved = torch.load(checkpoint, weights_only=False)
+        if saved.get("train") != config.to_dict():
+            raise TactbenchError(f"checkpoint {checkpoint} was made with other settings; "
+                                 "delete it or use another --out")
+        model.load_state_dict(saved["state_dict"])
+        opt.load_state_dict(saved["optimiser"])
+        sched.load_state_dict(saved["scheduler"])
+        state = {k: saved[k] for k in state}
+    train_idx = np.flatnonzero(~data.holdout)
+    model.train()
+    window: list[dict[str, float]] = []
+    start = time.perf_counter() - state["seconds"]
+    while state["step"] < config.steps:
+        step = state["step"]
+        rng = np.random.default_rng([config.seed, step])
+        x, h, n, m = _crops(data, rng.choice(train_idx, config.batch), config, rng)
+        terms = unet_losses(model(x), h, n, m)
+        total = (config.loss_height * terms["height"] + config.loss_normal * terms["normal"]
+                 + config.loss_mask * terms["mask"])
+        opt.zero_grad(set_to_none=True)
+        total.backward()
+        opt.step()
+        sched.step()
+        window.append({k: float(v.detach()) for k, v in terms.items()})
+        state["step"] = step + 1
+        if state["step"] % config.checkpoint_every == 0 or state["step"] == config.steps:
+            state["losses"].append({k: float(np.mean([w[k] for w in window]))
+                                    for k in window[0]})
+            window = []
+            state["seconds"] = time.perf_counter() - start
+            _save(checkpoint, {"state_dict": model.state_dict(), "optimiser": opt.state_dict(),
+                               "scheduler": sched.state_dict(), "net": config.net.to_dict(),
+                               "train": config.to_dict(), **state})
+            if progress:
+                progress(state["step"], state["losses"][-1])
+    return torch.load(checkpoint, weights_only=False)
+
+
+def write_weights(payload: dict, sensor: str, out: Path, data: list[str],
+                  validation: dict) -> Path:
+    """The shipped weights file (network only) and its manifest entry beside it."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _save(out, {"kind": "unet", "sensor": sensor, "net": payload["net"],
+                "state_dict": payload["state_dict"]})
+    manifest = out.parent / "manifest.json"
+    entries = json.loads(manifest.read_text()) if manifest.is_file() else {}
+    entries[out.name] = {"kind": "unet", "sensor": sensor, "data": data,
+                         "train": payload["train"], "steps": payload["step"],
+                         "wall_time_s": round(payload["seconds"], 1),
+                         "losses": payload["losses"], "validation": validation}
+    manifest.write_text(json.dumps(entries, indent=1, sort_keys=True) + "\n")
+    return out

@@ -1,0 +1,73 @@
+"""The perception U-Net: output conventions, the losses, training that lowers them and resumes
+bit for bit."""
+
+import numpy as np
+import torch
+
+from reconstruct.perception.train_unet import (
+    UNetTrainConfig,
+    load_touch_images,
+    train_unet,
+    unet_losses,
+)
+from reconstruct.perception.unet import TactileUNet, UNetConfig, input_channels
+
+SMALL = UNetConfig(encoder=(8, 16, 16), decoder=(16, 8))
+
+
+def test_output_channels_and_input():
+    rgb = np.random.default_rng(0).integers(0, 256, (2, 48, 64, 3), dtype=np.uint8)
+    frame = np.full((48, 64, 3), 100, np.uint8)
+    x = input_channels(rgb, frame)
+    assert x.shape == (2, 8, 48, 64)
+    assert torch.allclose(x[:, 3:6], (torch.from_numpy(rgb).permute(0, 3, 1, 2).float() - 100)
+                          / 64)
+    assert x[:, 6].min() == -1 and x[:, 6].max() == 1  # column position
+    out = TactileUNet(SMALL).eval()(x)
+    assert out.shape == (2, 5, 48, 64)
+    assert (out[:, 0] >= 0).all()  # height, mm
+    assert torch.allclose(out[:, 1:4].norm(dim=1), torch.ones(2, 48, 64), atol=1e-5)
+
+
+def test_losses_vanish_on_the_truth():
+    h = torch.rand(1, 1, 8, 8)
+    n = torch.nn.functional.normalize(torch.randn(1, 3, 8, 8), dim=1)
+    m = (torch.rand(1, 1, 8, 8) > 0.5).float()
+    out = torch.cat([h, n, (m - 0.5) * 200], 1)
+    terms = unet_losses(out, h, n, m)
+    assert terms["height"] == 0 and terms["normal"].abs() < 1e-6 and terms["mask"] < 1e-6
+
+
+class _Stop(Exception):
+    pass
+
+
+def _stop_at(step: int):
+    def progress(at: int, terms: dict) -> None:
+        if at == step:
+            raise _Stop
+
+    return progress
+
+
+def test_training_lowers_the_loss_and_resumes_exactly(presses, tmp_path):
+    data = load_touch_images([presses[0]])
+    config = UNetTrainConfig(net=SMALL, steps=60, batch=4, crop=64, checkpoint_every=20)
+    full = train_unet(data, config, tmp_path / "full.ckpt")
+    assert full["step"] == 60 and len(full["losses"]) == 3
+
+    def total(t: dict) -> float:
+        return config.loss_height * t["height"] + config.loss_normal * t["normal"] \
+            + config.loss_mask * t["mask"]
+
+    assert total(full["losses"][-1]) < 0.8 * total(full["losses"][0])
+    ckpt = tmp_path / "resumed.ckpt"
+    try:  # interrupted right after the checkpoint of step 20
+        train_unet(data, config, ckpt, _stop_at(20))
+    except _Stop:
+        pass
+    assert torch.load(ckpt, weights_only=False)["step"] == 20
+    resumed = train_unet(data, config, ckpt)
+    for key, value in full["state_dict"].items():
+        assert torch.equal(value, resumed["state_dict"][key]), key
+    assert resumed["losses"] == full["losses"]
