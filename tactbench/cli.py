@@ -91,7 +91,16 @@ def _cmd_show(args: argparse.Namespace) -> int:
         object_id = args.object or (ds.object_ids or [""])[0]
         out = image_path(Path(args.out or f"{object_id}.png"), "--out")
         record = ds.read(object_id)
-    touch_figure(record, out, n_touches=args.touches)
+        sensor = ds.sensor
+    perceived = None
+    if args.perception:
+        from tactbench.eval.registry import perceive
+
+        first = record.touches.head(args.touches)
+        depth, _, mask = perceive(args.perception, first, sensor)
+        perceived = (args.perception, depth, mask)
+    touch_figure(record, out, n_touches=args.touches, perceived=perceived,
+                 camera_offset=float(sensor.get("camera_offset", 0.02)))
     print(f"wrote {out}")
     return 0
 
@@ -151,13 +160,28 @@ def _write_presses(args: argparse.Namespace, sensor, radius: float) -> int:
 
 
 def _cmd_import_record(args: argparse.Namespace) -> int:
+    from functools import partial
+
     from tactbench.dataset.ta_record import import_record
+    from tactbench.eval.registry import perceive
+    from tactbench.sensor.calibrate import read_rgb
+    from tactbench.sensor.presets import get_sensor
 
     out = Path(args.out)
     writable_folder(out.parent, "--out")
+    spec = get_sensor(args.sensor)
+    seeing, frame = None, None
+    if args.no_contact:
+        frame = read_rgb(Path(args.no_contact))
+        if frame.shape[:2] != (spec.rows, spec.cols):
+            raise TactbenchError(f"--no-contact {args.no_contact} is {frame.shape[1]}x"
+                                 f"{frame.shape[0]} px, the {spec.name} is {spec.cols}x{spec.rows}")
+    if args.perception:
+        seeing = partial(perceive, args.perception, sensor=spec.to_dict())
+
     rec = import_record(args.dir, out, object_id=args.object, category=args.category,
                         prompt=args.prompt, scale=args.scale, json_name=args.json,
-                        sensor=args.sensor)
+                        sensor=args.sensor, perceive=seeing, no_contact=frame)
     for w in rec.warnings:
         print(f"warning: {rec.object_id}: {w}", file=sys.stderr)
     print(f"wrote {out}: object {rec.object_id} with {rec.n_touches} touches from {rec.source}")
@@ -233,6 +257,9 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--object", default=None, help="object id (default: the first)")
     show.add_argument("--touches", type=int, default=6, help="touches to show")
     show.add_argument("--out", default=None, help="PNG path (default: <object>.png)")
+    show.add_argument("--perception", default=None,
+                      help="also draw what this perception (unet, mlp-poisson, KIND:PATH) sees "
+                      "beside the true contact depth and mask")
     show.set_defaults(func=_cmd_show)
 
     cal = sub.add_parser("calibrate", help="fit an optical lookup table from ball presses")
@@ -263,6 +290,11 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument("--category", default="unknown")
     imp.add_argument("--prompt", default="an object")
     imp.add_argument("--sensor", default="gelsight-mini")
+    imp.add_argument("--perception", default=None,
+                     help="unet | mlp-poisson | KIND:PATH: perceive depth, normals and mask from "
+                     "the images (the record may then lack its depth, normal and mask files)")
+    imp.add_argument("--no-contact", default=None, metavar="IMAGE",
+                     help="the sensor's image with nothing touching it (needed by --perception)")
     imp.set_defaults(func=_cmd_import_record)
 
     exp = sub.add_parser("export-record",

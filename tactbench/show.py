@@ -13,9 +13,15 @@ from tactbench.outputs import atomic_write
 from tactbench.render import GT_COLOUR, View, project, render
 
 
-def touch_figure(record: ObjectRecord, out: Path, n_touches: int = 6, dpi: int = 110) -> Path:
+def touch_figure(record: ObjectRecord, out: Path, n_touches: int = 6, dpi: int = 110,
+                 perceived: tuple[str, np.ndarray, np.ndarray] | None = None,
+                 camera_offset: float = 0.02) -> Path:
     """Write a PNG with, per touch, the tactile image, the gel height map and the normal map,
     beside a shaded render of the object with the touch locations (first ``n_touches`` numbered).
+
+    ``perceived`` = (perception name, camera-view depth (K, H, W) m, mask (K, H, W)) adds two
+    rows: the true and the perceived contact indentation (``camera_offset - depth``, mm), with
+    the true mask outlined in white and the perceived one in red, and the mask IoU.
     """
     import matplotlib
 
@@ -24,8 +30,9 @@ def touch_figure(record: ObjectRecord, out: Path, n_touches: int = 6, dpi: int =
 
     touches = record.touches
     k = max(1, min(n_touches, len(touches)))
-    fig = plt.figure(figsize=(3.2 + 2.1 * k, 5.4), constrained_layout=True)
-    grid = fig.add_gridspec(3, k + 2)
+    n_rows = 3 if perceived is None else 5
+    fig = plt.figure(figsize=(3.2 + 2.1 * k, 1.8 * n_rows), constrained_layout=True)
+    grid = fig.add_gridspec(n_rows, k + 2)
     view = View(size=400)
     ax = fig.add_subplot(grid[:, :2])
     ax.imshow(render(trimesh.Trimesh(record.vertices, record.faces, process=False), view,
@@ -46,9 +53,13 @@ def touch_figure(record: ObjectRecord, out: Path, n_touches: int = 6, dpi: int =
             (np.where(touches.mask[i][..., None], (touches.normal[i] + 1) / 2, 1.0), {},
              f"normal, {touches.contact_area[i] * 1e6:.0f} mm²"),
         ]
+        if perceived is not None:
+            rows += _depth_rows(touches.depth[i], perceived, i, camera_offset, vmax)
         for r, (img, kw, title) in enumerate(rows):
             a = fig.add_subplot(grid[r, i + 2])
-            im = a.imshow(img, **kw)
+            im = a.imshow(img, **{k: v for k, v in kw.items() if k != "outlines"})
+            for mask, colour in kw.get("outlines", ()):
+                a.contour(mask.astype(float), levels=[0.5], colors=colour, linewidths=0.6)
             a.set_title(title, fontsize=8)
             a.axis("off")
             if r == 1 and i == k - 1:
@@ -59,3 +70,19 @@ def touch_figure(record: ObjectRecord, out: Path, n_touches: int = 6, dpi: int =
     plt.close(fig)
     atomic_write(out, image.getvalue())
     return out
+
+
+def _depth_rows(true_depth: np.ndarray, perceived: tuple[str, np.ndarray, np.ndarray], i: int,
+                offset: float, vmax: float) -> list[tuple]:
+    """The true and the perceived contact indentation of touch ``i`` (figure rows)."""
+    name, depth, mask = perceived
+    truth = true_depth > 0
+    union = (truth | mask[i]).sum()
+    iou = (truth & mask[i]).sum() / union if union else 1.0
+    kw = {"cmap": "viridis", "vmin": 0, "vmax": vmax}
+    return [
+        (np.where(truth, offset - true_depth, np.nan) * 1e3,
+         {**kw, "outlines": [(truth, "white")]}, "true contact"),
+        (np.where(mask[i], offset - depth[i], np.nan) * 1e3,
+         {**kw, "outlines": [(truth, "white"), (mask[i], "red")]}, f"{name}, IoU {iou:.2f}"),
+    ]

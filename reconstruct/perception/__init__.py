@@ -9,6 +9,7 @@ no-contact frame. Weights per sensor ship in ``assets/perception/<sensor>-<kind>
 from __future__ import annotations
 
 import functools
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +25,12 @@ from tactbench.dataset import TouchSet
 from tactbench.errors import TactbenchError
 
 KINDS = ("oracle", "unet", "mlp-poisson")
+# Bump when the code that turns network output into geometry changes: results keyed on an older
+# fingerprint are then computed again.
+VERSION = 2
 
-__all__ = ["KINDS", "GelGeometry", "Perception", "load_perception", "perceive_camera",
-           "perceive_touches", "split_name", "weights_path"]
+__all__ = ["KINDS", "GelGeometry", "Perception", "fingerprint", "load_perception",
+           "perceive_camera", "perceive_touches", "split_name", "weights_path"]
 
 
 def split_name(name: str) -> tuple[str, str | None]:
@@ -68,11 +72,29 @@ def _load(kind: str, path: str, stamp: tuple[int, int], sensor: str, rows: int, 
         net = saved["net"]
         model = TactileUNet(UNetConfig(tuple(net["encoder"]), tuple(net["decoder"])))
         model.load_state_dict(saved["state_dict"])
-        return UNetPerception(model, rows, cols)
+        return UNetPerception(model, rows, cols, float(saved.get("mask_logit", 0.0)))
     config = MLPPoissonConfig(**saved["config"])
     mlp = GradientMLP(config.hidden)
     mlp.load_state_dict(saved["state_dict"])
     return MLPPoisson(mlp, config, rows, cols, pixel_size)
+
+
+def _where(kind: str, path: str | None, sensor: dict) -> str:
+    return path or str(weights_path(kind, str(sensor.get("name"))))
+
+
+def fingerprint(name: str, sensor: dict) -> str:
+    """What the results of perception ``name`` depend on: its kind, the digest of its weights
+    file and VERSION (``oracle`` for the oracle); part of every evaluation's result key."""
+    kind, path = split_name(name)
+    if kind == "oracle":
+        return "oracle"
+    where = Path(_where(kind, path, sensor))
+    try:
+        digest = hashlib.sha256(where.read_bytes()).hexdigest()[:16]
+    except OSError:
+        digest = "missing"
+    return f"{kind}:{digest}:v{VERSION}"
 
 
 def load_perception(name: str, sensor: dict) -> Perception:
@@ -81,7 +103,7 @@ def load_perception(name: str, sensor: dict) -> Perception:
     if kind == "oracle":
         raise TactbenchError("the oracle is not a learned perception; it reads the dataset")
     cam = VirtualCamera.from_sensor(sensor)
-    where = path or str(weights_path(kind, str(sensor.get("name"))))
+    where = _where(kind, path, sensor)
     try:
         stat = Path(where).stat()
         stamp = (stat.st_mtime_ns, stat.st_size)

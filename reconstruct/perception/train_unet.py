@@ -30,6 +30,7 @@ from tactbench.dataset import open_dataset
 from tactbench.errors import TactbenchError
 
 HOLDOUT_EVERY = 10  # objects whose seed % 10 == 9 are held out for validation
+MASK_LOGITS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5)  # candidate contact thresholds of the mask head
 
 
 @dataclass(frozen=True)
@@ -208,17 +209,40 @@ def train_unet(data: TouchImages, config: UNetTrainConfig, checkpoint: Path,
     return torch.load(checkpoint, weights_only=False)
 
 
-def write_weights(payload: dict, sensor: str, out: Path, data: list[str],
-                  validation: dict) -> Path:
+def choose_mask_logit(payload: dict, data: TouchImages, batch: int = 8) -> float:
+    """The MASK_LOGITS value with the best mean mask IoU on the held-out touches of ``data``
+    (the network over-calls contact where the gel is only dragged along, so the best
+    threshold sits above 0)."""
+    model = TactileUNet(UNetConfig(**{k: tuple(v) for k, v in payload["net"].items()}))
+    model.load_state_dict(payload["state_dict"])
+    model.eval()
+    scores = np.zeros(len(MASK_LOGITS))
+    idx = np.flatnonzero(data.holdout) if data.holdout.any() else np.arange(len(data))
+    for start in range(0, len(idx), batch):
+        part = idx[start:start + batch]
+        with torch.inference_mode():
+            logits = torch.cat([model(input_channels(data.rgb[i][None],
+                                                     data.no_contact[data.frame[i]]))
+                                for i in part])[:, 4].numpy()
+        truth = data.mask[part]
+        for j, tau in enumerate(MASK_LOGITS):
+            m = logits > tau
+            scores[j] += float(((m & truth).sum((1, 2)) /
+                                np.maximum((m | truth).sum((1, 2)), 1)).sum())
+    return MASK_LOGITS[int(np.argmax(scores))]
+
+
+def write_weights(payload: dict, sensor: str, out: Path, data: list[str], mask_logit: float
+                  ) -> Path:
     """The shipped weights file (network only) and its manifest entry beside it."""
     out.parent.mkdir(parents=True, exist_ok=True)
     _save(out, {"kind": "unet", "sensor": sensor, "net": payload["net"],
-                "state_dict": payload["state_dict"]})
+                "mask_logit": mask_logit, "state_dict": payload["state_dict"]})
     manifest = out.parent / "manifest.json"
     entries = json.loads(manifest.read_text()) if manifest.is_file() else {}
     entries[out.name] = {"kind": "unet", "sensor": sensor, "data": data,
                          "train": payload["train"], "steps": payload["step"],
                          "wall_time_s": round(payload["seconds"], 1),
-                         "losses": payload["losses"], "validation": validation}
+                         "losses": payload["losses"], "mask_logit": mask_logit}
     manifest.write_text(json.dumps(entries, indent=1, sort_keys=True) + "\n")
     return out

@@ -17,6 +17,14 @@ from torch import nn
 from torch.nn import functional as F  # noqa: N812 - the usual name
 
 DIFF_SCALE = 1.0 / 64.0  # grey levels -> network units of the colour change
+# The mask's clean-up (chosen on the training objects held out, see docs/perception.md):
+# a contact component must show colour change (at least EVIDENCE of its pixels changed by more
+# than CHANGE grey levels, channel sum after a 5x5 box filter), else it is a guess (a flat
+# contact looks like the background); of the rest, components smaller than MIN_COMPONENT of
+# the largest are dropped; holes are filled.
+EVIDENCE = 0.01
+CHANGE = 15.0
+MIN_COMPONENT = 0.25
 
 
 @dataclass(frozen=True)
@@ -110,9 +118,11 @@ class UNetPerception:
 
     name = "unet"
 
-    def __init__(self, model: TactileUNet, rows: int, cols: int, batch: int = 4) -> None:
+    def __init__(self, model: TactileUNet, rows: int, cols: int, mask_logit: float = 0.0,
+                 batch: int = 4) -> None:
         self.model = model.eval()
         self.rows, self.cols, self.batch = rows, cols, batch
+        self.mask_logit = mask_logit  # contact where the mask head's logit exceeds this
 
     def __call__(self, rgb: np.ndarray, no_contact: np.ndarray):  # -> GelGeometry
         from reconstruct.perception.base import GelGeometry, check_images
@@ -123,6 +133,34 @@ class UNetPerception:
             for i in range(0, len(rgb), self.batch):
                 outs.append(self.model(input_channels(rgb[i:i + self.batch], no_contact)))
         out = (torch.cat(outs) if outs else torch.zeros(0, 5, self.rows, self.cols)).numpy()
-        mask = out[:, 4] > 0.0
+        mask = np.zeros((len(out), self.rows, self.cols), bool)
+        for i, raw in enumerate(out[:, 4] > self.mask_logit):
+            mask[i] = clean_mask(raw, changed_pixels(rgb[i], no_contact))
         height = np.where(mask, out[:, 0] * 1e-3, 0).astype(np.float32)
         return GelGeometry(height, mask, np.ascontiguousarray(out[:, 1:4].transpose(0, 2, 3, 1)))
+
+
+def changed_pixels(rgb: np.ndarray, no_contact: np.ndarray, change: float = CHANGE
+                   ) -> np.ndarray:
+    """(H, W) bool: pixels whose colour differs visibly from the no-contact frame."""
+    import cv2
+
+    diff = np.abs(rgb.astype(np.float32) - no_contact.astype(np.float32)).sum(-1)
+    return cv2.blur(diff, (5, 5)) > change
+
+
+def clean_mask(mask: np.ndarray, changed: np.ndarray, evidence: float = EVIDENCE,
+               min_component: float = MIN_COMPONENT) -> np.ndarray:
+    """The contact mask without unseen or small stray components, holes filled."""
+    from scipy import ndimage
+
+    labels, n = ndimage.label(mask)
+    if n == 0:
+        return mask
+    index = np.arange(1, n + 1)
+    sizes = ndimage.sum(mask, labels, index)
+    seen = ndimage.sum(changed, labels, index) >= evidence * sizes
+    sizes = np.where(seen, sizes, 0)
+    if not seen.any():
+        return np.zeros_like(mask)
+    return ndimage.binary_fill_holes(np.isin(labels, index[sizes >= min_component * sizes.max()]))

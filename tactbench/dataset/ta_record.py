@@ -14,7 +14,8 @@ import os
 import re
 import secrets
 import shutil
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +36,8 @@ FIX = "see docs/dataset.md 'TouchAnything records'"
 SCALE_QUANTILE = 0.95  # contact depths near the undeformed gel plane (indentation ~ 0)
 SCALE_WARN, SCALE_FAIL = 0.02, 0.10  # relative misfit of the rounded scale
 BEHIND_GEL_WARN = 5e-4  # m: contact depth behind the gel plane that suggests a wrong scale
+# A perception: TouchSet of images -> (depth (K,H,W) m, normals (K,H,W,3) sensor frame, mask).
+Perceive = Callable[[TouchSet], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,43 +170,67 @@ def _load_png(path: Path, rows: int, cols: int, where: str) -> np.ndarray:
     return img if img.ndim == 3 else img[..., None]
 
 
-def _load_frame(root: Path, jpath: Path, i: int, frame: Any, spec: SensorSpec) -> tuple:
-    """(c2w (4,4), depth (H,W), normal (H,W,3), foreground (H,W) bool, rgb (H,W,3) uint8)."""
+def _load_frame(root: Path, jpath: Path, i: int, frame: Any, spec: SensorSpec,
+                images_only: bool) -> tuple:
+    """(c2w (4,4), depth (H,W), normal (H,W,3), foreground (H,W) bool, rgb (H,W,3) uint8);
+    with ``images_only`` the depth, normal and mask are None (a perception will make them)."""
     if not isinstance(frame, dict):
         raise _err(jpath, f"frame {i} is not a JSON object")
     where = f"frame {i} ({frame.get('rgb_path', '?')})"
-    for key in (*FRAME_FILES, "intrinsics", "camtoworld"):
+    needed = ("rgb_path",) if images_only else FRAME_FILES
+    perceive = "give --perception unet (with --no-contact) to perceive it from the image"
+    for key in (*needed, "intrinsics", "camtoworld"):
         if key not in frame:
-            raise _err(jpath, f"{where} lacks the key {key!r}")
-    paths = {key: root / str(frame[key]) for key in FRAME_FILES}
+            raise _err(jpath, f"{where} lacks the key {key!r}",
+                       perceive if key in FRAME_FILES[1:] else FIX)
+    paths = {key: root / str(frame[key]) for key in needed}
     for key, p in paths.items():
         if not p.is_file():
             raise _err(jpath, f"{where}: its {key} file {p.name} is missing",
-                       "restore it or remove the frame")
+                       f"restore it, or {perceive}" if key != "rgb_path"
+                       else "restore it or remove the frame")
     c2w = _check_camera(frame, where, jpath, spec)
     rows, cols = spec.rows, spec.cols
+    rgb = _load_png(paths["rgb_path"], rows, cols, where)
+    rgb = np.ascontiguousarray(np.repeat(rgb[..., :1], 3, -1) if rgb.shape[-1] < 3
+                               else rgb[..., 2::-1])  # BGR->RGB
+    if images_only:
+        return c2w, None, None, None, rgb
     depth = _load_npy(paths["mono_depth_path"], (), rows, cols, where)
     normal = _load_npy(paths["mono_normal_path"], (3,), rows, cols, where)
     mask = _load_png(paths["foreground_mask"], rows, cols, where)[..., 0]
     fg = mask > 0 if mask.max() <= 1 else mask >= 128
-    rgb = _load_png(paths["rgb_path"], rows, cols, where)
-    rgb = np.repeat(rgb[..., :1], 3, -1) if rgb.shape[-1] < 3 else rgb[..., 2::-1]  # BGR->RGB
     if not (np.isfinite(depth[fg]).all() and np.isfinite(normal[fg]).all()):
         raise _err(paths["mono_depth_path"], f"{where}: NaN or infinite depth/normal inside the "
                    "foreground mask", "fix the perception output or the mask")
-    return c2w, depth, normal, fg, np.ascontiguousarray(rgb)
+    return c2w, depth, normal, fg, rgb
+
+
+def image_touches(rgb: np.ndarray, no_contact: np.ndarray) -> TouchSet:
+    """A TouchSet of images alone (no geometry): what a perception is handed."""
+    k, rows, cols = rgb.shape[:3]
+    zeros = np.zeros((k, rows, cols), np.float32)
+    return TouchSet(rgb=rgb, height=zeros, gel=zeros, depth=zeros,
+                    normal=np.zeros((k, rows, cols, 3), np.float32), mask=zeros > 0,
+                    pose=np.tile(np.eye(4), (k, 1, 1)), press_depth=np.zeros(k, np.float32),
+                    contact_area=np.zeros(k, np.float32), contact_point=np.zeros((k, 3)),
+                    no_contact=no_contact)
 
 
 def read_record(
     path: str | os.PathLike, scale: float | None = None, json_name: str = DEFAULT_JSON,
-    sensor: str = "gelsight-mini",
+    sensor: str = "gelsight-mini", perceive: Perceive | None = None,
+    no_contact: np.ndarray | None = None,
 ) -> TouchAnythingRecord:
     """Read a TouchAnything record folder and convert it to tactbench units and conventions.
 
     ``scale`` is record units per metre; None uses the ``tactbench.scale`` key of records that
-    ``export_record`` wrote, else :func:`infer_scale`. Bad input raises a one-line
-    TactbenchError (missing files or keys, wrong shapes, NaN, non-OPENCV camera, intrinsics
-    that are not ``sensor``'s virtual camera).
+    ``export_record`` wrote, else :func:`infer_scale` (8, the official records' scale, when the
+    depth comes from ``perceive``). ``perceive`` (a TouchSet of images -> camera-view depth in
+    metres, sensor-frame outward normals, mask) replaces the record's depth, normal and mask
+    files, which may then be absent; it needs the sensor's ``no_contact`` frame. Bad input
+    raises a one-line TactbenchError (missing files or keys, wrong shapes, NaN, non-OPENCV
+    camera, intrinsics that are not ``sensor``'s virtual camera).
     """
     root = Path(path)
     spec = get_sensor(sensor)
@@ -211,9 +238,18 @@ def read_record(
     if (meta["height"], meta["width"]) != (spec.rows, spec.cols):
         raise _err(jpath, f"images are {meta['width']}x{meta['height']} but the {spec.name} "
                    f"sensor is {spec.cols}x{spec.rows}", "pass a record of that sensor")
-    frames = [_load_frame(root, jpath, i, fr, spec) for i, fr in enumerate(meta["frames"])]
-    c2w, depth, normal, fg, rgb = (np.stack(a) for a in zip(*frames, strict=True))
+    if perceive is not None and no_contact is None:
+        raise TactbenchError("a perception needs the sensor's no-contact frame; pass "
+                             "--no-contact IMAGE (the sensor's image with nothing touching it)")
+    frames = [_load_frame(root, jpath, i, fr, spec, perceive is not None)
+              for i, fr in enumerate(meta["frames"])]
+    c2w, depth, normal, fg, rgb = (np.stack(a) if a[0] is not None else None
+                                   for a in zip(*frames, strict=True))
     warns: list[str] = []
+    if perceive is not None:
+        scale = _perceived_scale(scale, meta, warns)
+        depth_m, normal_s, fg = perceive(touches=image_touches(rgb, no_contact))
+        depth, normal = depth_m * scale, -normal_s  # back to the record's units and sign
     mask = fg & (depth > 0)
     if (fg & ~mask).any():
         warns.append(f"{int((fg & ~mask).sum())} foreground pixels without a positive depth "
@@ -229,8 +265,22 @@ def read_record(
         raise TactbenchError(f"--scale {scale} must be a positive number of record units per "
                              "metre (8 for the official records)")
     touches = _convert(c2w, depth, normal, mask, rgb, spec, scale, jpath, warns)
+    if no_contact is not None:
+        touches = replace(touches, no_contact=no_contact)
     names = tuple(str(fr["rgb_path"]) for fr in meta["frames"])
     return TouchAnythingRecord(touches, spec, scale, jpath.resolve(), names, tuple(warns))
+
+
+def _perceived_scale(scale: float | None, meta: dict, warns: list[str]) -> float:
+    """The record scale when its depths are perceived (they cannot reveal it)."""
+    ours = meta.get("tactbench")
+    if scale is None and isinstance(ours, dict) and isinstance(ours.get("scale"), (int, float)):
+        return float(ours["scale"])
+    if scale is None:
+        warns.append(f"no --scale given; assumed {DEFAULT_EXPORT_SCALE:g} record units per metre "
+                     "(the official records')")
+        return DEFAULT_EXPORT_SCALE
+    return float(scale)
 
 
 def _convert(c2w: np.ndarray, depth: np.ndarray, normal: np.ndarray, mask: np.ndarray,
@@ -283,13 +333,15 @@ def _convert(c2w: np.ndarray, depth: np.ndarray, normal: np.ndarray, mask: np.nd
 def import_record(path: str | os.PathLike, out: str | os.PathLike, object_id: str | None = None,
                   category: str = "unknown", prompt: str = "an object",
                   scale: float | None = None, json_name: str = DEFAULT_JSON,
-                  sensor: str = "gelsight-mini") -> ObjectRecord:
+                  sensor: str = "gelsight-mini", perceive: Perceive | None = None,
+                  no_contact: np.ndarray | None = None) -> ObjectRecord:
     """Write a record as one object of the tactbench dataset ``out`` (added if ``out`` exists).
 
     The object has no ground-truth mesh (0 vertices and faces) and ``scale`` 1 (its normalised
     frame is the world frame: record world / record scale, metres). Returns the ObjectRecord.
     """
-    rec = read_record(path, scale=scale, json_name=json_name, sensor=sensor)
+    rec = read_record(path, scale=scale, json_name=json_name, sensor=sensor, perceive=perceive,
+                      no_contact=no_contact)
     oid = object_id
     if oid is None:  # the folder name, made a valid id
         name = re.sub(r"[^A-Za-z0-9_.+-]", "_", Path(path).resolve().name)

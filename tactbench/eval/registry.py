@@ -33,13 +33,22 @@ def installed() -> dict[str, EntryPoint]:
     return {ep.name: ep for ep in sorted(eps, key=lambda e: e.name)}
 
 
-def perceive(name: str, touches: Any, sensor: dict[str, Any]) -> tuple[Any, Any, Any]:
-    """Camera-view (depth, normal, mask) of a TouchSet by the installed perception ``name``."""
-    eps = sorted(entry_points(group=PERCEPTION_GROUP), key=lambda e: e.name)
-    if not eps:
+def _perception_entry(entry: str) -> Any:
+    eps = {e.name: e for e in entry_points(group=PERCEPTION_GROUP)}
+    if entry not in eps:
         raise TactbenchError(f"no perception is installed (entry-point group {PERCEPTION_GROUP})"
                              "; `pip install -e .` registers the built-in ones")
-    return eps[0].load()(name, touches, sensor)
+    return eps[entry].load()
+
+
+def perceive(name: str, touches: Any, sensor: dict[str, Any]) -> tuple[Any, Any, Any]:
+    """Camera-view (depth, normal, mask) of a TouchSet by the installed perception ``name``."""
+    return _perception_entry("perceive")(name, touches, sensor)
+
+
+def perception_fingerprint(name: str, sensor: dict[str, Any]) -> str:
+    """The installed perception's id of ``name`` (kind, weights digest, code version)."""
+    return str(_perception_entry("fingerprint")(name, sensor))
 
 
 def _fix() -> str:

@@ -53,6 +53,7 @@ class Job:
     metric: MetricConfig = field(default_factory=MetricConfig)
     out: str = "results"
     overrides: tuple[tuple[str, str], ...] = ()  # --set KEY=VALUE on the method config
+    perception_id: str = "oracle"  # registry.perception_fingerprint: kind, weights, version
 
     @property
     def label(self) -> str:
@@ -114,7 +115,9 @@ def job_key(job: Job, method_config: dict[str, Any], fingerprint: str, digest: s
     ``fingerprint`` is the dataset's settings hash and ``digest`` the object's stored content
     digest, so a regenerated file with other touches is evaluated again.
     """
+    learned = {} if job.perception == "oracle" else {"perception_id": job.perception_id}
     return _jsonable({
+        **learned,
         "schema": RESULT_SCHEMA,
         "object_id": job.object_id,
         "method": job.method,
@@ -267,6 +270,7 @@ def _result_dict(job: Job, data: JobInput, cfg_dict: dict[str, Any], failure: st
         "touches": touches_label(job.touches),
         "n_touches": int(len(record.touches)),
         "perception": job.perception,
+        "perception_id": job.perception_id,
         "status": "ok" if failure is None else "failed",
         "failure": failure,
         "traceback": tb,
@@ -364,6 +368,7 @@ def plan(data: str, methods: list[str], touches: list[int | None], profile: str,
         if ids:  # an unknown perception, missing weights or frames stop here, before any job
             first = ds.read(ids[0], min(1, ds.n_touches(ids[0])))
             registry.perceive(perception, first.touches, ds.sensor)
+        perception_id = registry.perception_fingerprint(perception, ds.sensor)
         stored = {oid: ds.n_touches(oid) for oid in ids}
         digests = {oid: ds.stored_digest(oid) for oid in ids}
         path = str(ds.path)
@@ -392,7 +397,7 @@ def plan(data: str, methods: list[str], touches: list[int | None], profile: str,
         for name in methods:
             for oid in ids:
                 job = Job(path, oid, name, profile, t, seed, perception, metric, str(out),
-                          own[name])
+                          own[name], perception_id)
                 all_jobs.append(job)
                 if not is_done(job, job_key(job, cfgs[name], fingerprint, digests[oid])):
                     todo.append(job)

@@ -294,7 +294,8 @@ def fit_calibration(images: Sequence[np.ndarray], background: np.ndarray, ball_r
     return CalibrationTable(bins, raw.astype(np.float32), rows, cols, bg_f, sensor.name, meta)
 
 
-def _read_rgb(path: Path) -> np.ndarray:
+def read_rgb(path: Path) -> np.ndarray:
+    """An RGB uint8 image file (PNG or JPG); one-line TactbenchError when unreadable."""
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
         raise TactbenchError(f"cannot read image {path}; give a PNG or JPG file")
@@ -304,7 +305,7 @@ def _read_rgb(path: Path) -> np.ndarray:
 def read_press_images(image_paths: Sequence[str | Path], background_path: str | Path,
                       sensor: SensorSpec) -> tuple[list[np.ndarray], np.ndarray]:
     """Ball-press images and the no-contact frame (RGB uint8), checked against the sensor."""
-    background = _read_rgb(Path(background_path))
+    background = read_rgb(Path(background_path))
     if background.shape[:2] != (sensor.rows, sensor.cols):
         raise TactbenchError(
             f"background {background_path} is {background.shape[1]}x{background.shape[0]} px "
@@ -312,7 +313,7 @@ def read_press_images(image_paths: Sequence[str | Path], background_path: str | 
         )
     images = []
     for p in image_paths:
-        img = _read_rgb(Path(p))
+        img = read_rgb(Path(p))
         if img.shape != background.shape:
             raise TactbenchError(f"image {p} is {img.shape[1]}x{img.shape[0]} px, the background "
                                  f"{background.shape[1]}x{background.shape[0]}; use one sensor")

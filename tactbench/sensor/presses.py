@@ -84,10 +84,10 @@ def presses_from_images(images: Sequence[np.ndarray], background: np.ndarray, ra
     presses = []
     for i, img in enumerate(images):
         cx, cy, a = find_contact_circle(img, background)
-        if not 0 < a < radius / sensor.pixel_size:
+        if not 0 < a < 1.1 * radius / sensor.pixel_size:  # 10 %: the circle fit's own error
             raise TactbenchError(f"press image {i}: contact circle of {a:.1f} px does not fit a "
                                  f"ball of radius {radius * 1e3:g} mm; check --ball-radius")
-        a_m = a * sensor.pixel_size
+        a_m = min(a * sensor.pixel_size, radius)
         presses.append((cx, cy, radius - float(np.sqrt(radius**2 - a_m**2))))
     return press_record(images, background, presses, radius, sensor)
 

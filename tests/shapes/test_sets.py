@@ -288,3 +288,15 @@ def test_load_glb_scene_is_concatenated(tmp_path):
     # x spans the box's -0.5 and the sphere's 3 + 1: 4.5 before normalising
     span = np.array([4.5, 2.0, 2.0])
     np.testing.assert_allclose(mesh.extents, span / np.linalg.norm(span), atol=1e-6)
+
+
+def test_category_lists_from_a_first_seed():
+    specs = resolve_shapes("airplane,mug", per_category=2, first_seed=10000)
+    assert [s.object_id for s in specs] == ["airplane-10000", "airplane-10001", "mug-10000",
+                                            "mug-10001"]
+    assert specs[0].prompt == "an airplane" and specs[0].seed == 10000
+    assert all(s in train_seeds() for s in (x.seed for x in specs))
+    with pytest.raises(TactbenchError, match="would reach the training seeds"):
+        resolve_shapes("mug", per_category=5, first_seed=9998)
+    with pytest.raises(TactbenchError, match="whole number >= 0"):
+        resolve_shapes("mug", first_seed=-1)
