@@ -189,7 +189,7 @@ def _cmd_import_record(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_record(args: argparse.Namespace) -> int:
-    from tactbench.dataset.ta_record import export_record
+    from tactbench.dataset.ta_export import export_record
 
     out = export_record(args.file, args.object, args.dir, scale=args.scale, touches=args.touches)
     print(f"wrote TouchAnything record {out} (world scale {args.scale:g} units per metre)")

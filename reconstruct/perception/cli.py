@@ -79,9 +79,13 @@ def _validation(name: str, paths: list[Path]) -> dict:
                 s = touch_scores(name, rec.touches, ds.sensor)
                 for key in scores:
                     scores[key].extend(s[key].tolist())
-    return {"depth_mae_um": float(np.nanmean(scores["depth_mae_um"])),
-            "normal_median_deg": float(np.nanmedian(scores["normal_deg"])),
-            "iou": float(np.mean(scores["iou"])), "touches": len(scores["iou"])}
+    def finite(values: list, reduce) -> float | None:  # noqa: ANN001 - a numpy reduction
+        values = [v for v in values if np.isfinite(v)]
+        return float(reduce(values)) if values else None
+
+    return {"depth_mae_um": finite(scores["depth_mae_um"], np.mean),
+            "normal_median_deg": finite(scores["normal_deg"], np.median),
+            "iou": finite(scores["iou"], np.mean), "touches": len(scores["iou"])}
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -91,6 +95,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from reconstruct.perception import weights_path
 
     torch.set_num_threads(args.threads)
+    out = Path(args.out) if args.out else weights_path(args.kind, args.sensor)
+    for folder in (Path(args.work), out.parent):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise TactbenchError(f"cannot create {folder} ({exc.strerror}); pass a writable "
+                                 "--work / --out") from None
     if args.data:
         paths = [Path(p) for p in args.data.split(",")]
     elif args.kind == "mlp-poisson":  # ball presses, as a real sensor would be calibrated
@@ -99,7 +110,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
     else:
         paths = simulate_training_touches(Path(args.work), args.sensor, args.calibration,
                                           args.per_category, args.touches, args.quiet)
-    out = Path(args.out) if args.out else weights_path(args.kind, args.sensor)
     if args.kind == "mlp-poisson":
         from reconstruct.perception.train_mlp import train_mlp_poisson
 

@@ -13,7 +13,8 @@ from scipy.ndimage import binary_erosion, gaussian_filter
 
 from tactbench.cli import main
 from tactbench.dataset import open_dataset
-from tactbench.dataset.ta_record import export_record, import_record, infer_scale, read_record
+from tactbench.dataset.ta_export import export_record
+from tactbench.dataset.ta_record import import_record, infer_scale, read_record
 from tactbench.errors import TactbenchError
 
 SAMPLE = Path(__file__).parents[2] / ".." / "shared" / "data" / "touchanything_sample"

@@ -5,7 +5,7 @@ import numpy as np
 
 from tactbench.cli import main
 from tactbench.dataset import open_dataset
-from tactbench.dataset.ta_record import export_record
+from tactbench.dataset.ta_export import export_record
 
 
 def test_a_record_without_depth_is_perceived(presses, mlp_weights, tmp_path, capsys):
@@ -34,3 +34,22 @@ def test_a_record_without_depth_is_perceived(presses, mlp_weights, tmp_path, cap
     iou = both.sum() / ((got.depth > 0) | (truth.depth > 0)).sum()
     assert iou > 0.8  # measured 0.93
     assert np.median(np.abs(got.depth[both] - truth.depth[both])) < 1.5e-4  # measured ~40 um
+
+
+def test_perception_eval_prints_the_accuracy_table(presses, mlp_weights, capsys):
+    argv = ["perception", "eval", "--data", str(presses[1]), "--perception",
+            f"mlp-poisson:{mlp_weights}", "--touches", "6"]
+    assert main(argv) == 0
+    rows = {line.split("|")[1].strip(): line.split("|")[2:-1]
+            for line in capsys.readouterr().out.splitlines() if line.startswith("| ")}
+    touches, mae, degrees, iou, ms = (float(v) for v in rows["ball"])
+    assert touches == 6 and rows["all"] == rows["ball"]
+    assert iou > 0.85 and mae < 120 and degrees < 6 and ms > 0  # as test_perception_mlp
+
+
+def test_show_draws_the_perceived_contact(presses, mlp_weights, tmp_path):
+    out = tmp_path / "balls.png"
+    argv = ["show", str(presses[1]), "--touches", "3", "--perception",
+            f"mlp-poisson:{mlp_weights}", "--out", str(out)]
+    assert main(argv) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20000
