@@ -224,8 +224,9 @@ def read_record(
     ``scale`` is record units per metre; None uses the ``tactbench.scale`` key of records that
     ``ta_export.export_record`` wrote, else :func:`infer_scale` (8, the official records'
     scale, when the depth comes from ``perceive``). ``perceive`` (a TouchSet of images ->
-    camera-view depth in metres, sensor-frame outward normals, mask) replaces the record's depth, normal and mask
-    files, which may then be absent; it needs the sensor's ``no_contact`` frame. Bad input
+    camera-view depth in metres, sensor-frame outward normals, mask) replaces the record's
+    depth, normal and mask files, which may then be absent; it needs the sensor's
+    ``no_contact`` frame. Bad input
     raises a one-line TactbenchError (missing files or keys, wrong shapes, NaN, non-OPENCV
     camera, intrinsics that are not ``sensor``'s virtual camera).
     """
