@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
+import cv2
 import numpy as np
 
 from tactbench.errors import TactbenchError
@@ -53,3 +54,10 @@ def check_images(rgb: np.ndarray, no_contact: np.ndarray | None, rows: int, cols
     if np.asarray(no_contact).shape != (rows, cols, 3):
         raise TactbenchError(f"the no-contact frame is {np.asarray(no_contact).shape}, the "
                              f"sensor's images are ({rows}, {cols}, 3)")
+
+
+def changed_pixels(rgb: np.ndarray, no_contact: np.ndarray, change: float) -> np.ndarray:
+    """(H, W) bool: pixels whose colour differs from the no-contact frame by more than
+    ``change`` grey levels (summed over the channels, after a 5x5 box filter)."""
+    diff = np.abs(rgb.astype(np.float32) - no_contact.astype(np.float32)).sum(-1)
+    return cv2.blur(diff, (5, 5)) > change

@@ -12,12 +12,11 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-import cv2
 import numpy as np
 import torch
 from torch import nn
 
-from reconstruct.perception.base import GelGeometry, check_images
+from reconstruct.perception.base import GelGeometry, changed_pixels, check_images
 from reconstruct.perception.poisson import integrate_gradients, normals_from_gradients
 
 DIFF_SCALE = 1.0 / 64.0
@@ -69,8 +68,7 @@ def pixel_features(rgb: np.ndarray, no_contact: np.ndarray) -> np.ndarray:
 def deformed_box(rgb: np.ndarray, no_contact: np.ndarray,
                  config: MLPPoissonConfig) -> tuple[int, int, int, int] | None:
     """(r0, r1, c0, c1) of the region whose colour changed, or None when nothing did."""
-    change = np.abs(rgb.astype(np.float32) - no_contact.astype(np.float32)).sum(-1)
-    hot = cv2.blur(change, (5, 5)) > config.box_threshold
+    hot = changed_pixels(rgb, no_contact, config.box_threshold)
     rows, cols = np.nonzero(hot)
     if len(rows) == 0:
         return None

@@ -13,8 +13,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
+from scipy import ndimage
 from torch import nn
 from torch.nn import functional as F  # noqa: N812 - the usual name
+
+from reconstruct.perception.base import GelGeometry, changed_pixels, check_images
 
 DIFF_SCALE = 1.0 / 64.0  # grey levels -> network units of the colour change
 # The mask's clean-up (chosen on the training objects held out, see docs/perception.md):
@@ -124,9 +127,7 @@ class UNetPerception:
         self.rows, self.cols, self.batch = rows, cols, batch
         self.mask_logit = mask_logit  # contact where the mask head's logit exceeds this
 
-    def __call__(self, rgb: np.ndarray, no_contact: np.ndarray):  # -> GelGeometry
-        from reconstruct.perception.base import GelGeometry, check_images
-
+    def __call__(self, rgb: np.ndarray, no_contact: np.ndarray) -> GelGeometry:
         check_images(rgb, no_contact, self.rows, self.cols)
         outs = []
         with torch.inference_mode():
@@ -135,25 +136,14 @@ class UNetPerception:
         out = (torch.cat(outs) if outs else torch.zeros(0, 5, self.rows, self.cols)).numpy()
         mask = np.zeros((len(out), self.rows, self.cols), bool)
         for i, raw in enumerate(out[:, 4] > self.mask_logit):
-            mask[i] = clean_mask(raw, changed_pixels(rgb[i], no_contact))
+            mask[i] = clean_mask(raw, changed_pixels(rgb[i], no_contact, CHANGE))
         height = np.where(mask, out[:, 0] * 1e-3, 0).astype(np.float32)
         return GelGeometry(height, mask, np.ascontiguousarray(out[:, 1:4].transpose(0, 2, 3, 1)))
-
-
-def changed_pixels(rgb: np.ndarray, no_contact: np.ndarray, change: float = CHANGE
-                   ) -> np.ndarray:
-    """(H, W) bool: pixels whose colour differs visibly from the no-contact frame."""
-    import cv2
-
-    diff = np.abs(rgb.astype(np.float32) - no_contact.astype(np.float32)).sum(-1)
-    return cv2.blur(diff, (5, 5)) > change
 
 
 def clean_mask(mask: np.ndarray, changed: np.ndarray, evidence: float = EVIDENCE,
                min_component: float = MIN_COMPONENT) -> np.ndarray:
     """The contact mask without unseen or small stray components, holes filled."""
-    from scipy import ndimage
-
     labels, n = ndimage.label(mask)
     if n == 0:
         return mask
