@@ -40,7 +40,8 @@ GOLDEN = """\
 | all | **0.067 ± 0.025** | 0.077 ± 0.037 (1 failed) |
 
 EMD (lower is better); mean ± std over objects, best per row in bold; failed objects are \
-excluded from the numbers and counted.
+excluded from the numbers and counted; perception: oracle (the simulator's exact depth and \
+normals).
 """
 
 
