@@ -100,7 +100,9 @@ def test_subsample_is_seeded():
 
 def test_bad_inputs_are_user_errors():
     ts = flat_press()
-    with pytest.raises(TactbenchError, match="unknown perception 'unet'"):
+    with pytest.raises(TactbenchError, match="unknown perception 'unets'"):
+        TactileObservations.from_touches(ts, TINY.to_dict(), "unets")
+    with pytest.raises(TactbenchError, match="no unet weights for sensor"):  # none shipped
         TactileObservations.from_touches(ts, TINY.to_dict(), "unet")
     with pytest.raises(TactbenchError, match="sensor is 240x320"):
         TactileObservations.from_touches(ts, {**TINY.to_dict(), "rows": 240, "cols": 320})
