@@ -136,9 +136,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
         payload = train_unet(data, config, Path(args.work) / f"{out.stem}.ckpt", progress)
         bar.close()
-        write_weights(payload, args.sensor, out, [str(p) for p in paths],
-                      choose_mask_logit(payload, data))
-        entry = {"validation": _validation(f"unet:{out}", paths)}
+        entry = write_weights(payload, args.sensor, out, [str(p) for p in paths],
+                              choose_mask_logit(payload, data))
+        entry["validation"] = _validation(f"unet:{out}", paths)
         _add_manifest(out, entry)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB); held-out touches: "
           f"{json.dumps(entry['validation'])}")

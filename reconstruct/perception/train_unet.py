@@ -11,7 +11,6 @@ uninterrupted one. A checkpoint is written every ``checkpoint_every`` steps.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -233,16 +232,11 @@ def choose_mask_logit(payload: dict, data: TouchImages, batch: int = 8) -> float
 
 
 def write_weights(payload: dict, sensor: str, out: Path, data: list[str], mask_logit: float
-                  ) -> Path:
-    """The shipped weights file (network only) and its manifest entry beside it."""
+                  ) -> dict:
+    """Write the weights file (the network only); returns its manifest entry."""
     out.parent.mkdir(parents=True, exist_ok=True)
     _save(out, {"kind": "unet", "sensor": sensor, "net": payload["net"],
                 "mask_logit": mask_logit, "state_dict": payload["state_dict"]})
-    manifest = out.parent / "manifest.json"
-    entries = json.loads(manifest.read_text()) if manifest.is_file() else {}
-    entries[out.name] = {"kind": "unet", "sensor": sensor, "data": data,
-                         "train": payload["train"], "steps": payload["step"],
-                         "wall_time_s": round(payload["seconds"], 1),
-                         "losses": payload["losses"], "mask_logit": mask_logit}
-    manifest.write_text(json.dumps(entries, indent=1, sort_keys=True) + "\n")
-    return out
+    return {"kind": "unet", "sensor": sensor, "data": data, "train": payload["train"],
+            "steps": payload["step"], "wall_time_s": round(payload["seconds"], 1),
+            "losses": payload["losses"], "mask_logit": mask_logit}
