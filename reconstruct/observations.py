@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from reconstruct.perception import perceive_camera, split_name
+from reconstruct.perception import perceive_touches, split_name
 from reconstruct.virtual_camera import VirtualCamera
 from tactbench.dataset import TouchSet
 from tactbench.errors import TactbenchError
@@ -77,12 +77,8 @@ class TactileObservations:
                 f"touch images are {touches.image_shape[0]}x{touches.image_shape[1]} but the "
                 f"sensor is {cam.rows}x{cam.cols}; the dataset is inconsistent, regenerate it"
             )
-        if kind == "oracle":
-            depth, normal, contact_point = touches.depth, touches.normal, touches.contact_point
-        else:
-            depth, normal, _, _ = perceive_camera(perception, touches.rgb, touches.no_contact,
-                                                  sensor)
-            contact_point = None
+        depth, normal, _ = perceive_touches(perception, touches, sensor)
+        contact_point = touches.contact_point if kind == "oracle" else None
         return cls.from_camera_maps(cam, perception, touches.rgb, depth, normal, touches.pose,
                                     touches.press_depth, contact_point)
 
