@@ -27,7 +27,7 @@ from tactbench.errors import TactbenchError
 KINDS = ("oracle", "unet", "mlp-poisson")
 # Bump when the code that turns network output into geometry changes: results keyed on an older
 # fingerprint are then computed again.
-VERSION = 2
+VERSION = 3  # 3: float64 inference with rounded outputs, numpy resampling (same on every CPU)
 
 __all__ = ["KINDS", "GelGeometry", "Perception", "fingerprint", "load_perception",
            "perceive_camera", "perceive_touches", "split_name", "weights_path"]

@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-import cv2
 import numpy as np
 
 from tactbench.errors import TactbenchError
@@ -58,6 +57,27 @@ def check_images(rgb: np.ndarray, no_contact: np.ndarray | None, rows: int, cols
 
 def changed_pixels(rgb: np.ndarray, no_contact: np.ndarray, change: float) -> np.ndarray:
     """(H, W) bool: pixels whose colour differs from the no-contact frame by more than
-    ``change`` grey levels (summed over the channels, after a 5x5 box filter)."""
-    diff = np.abs(rgb.astype(np.float32) - no_contact.astype(np.float32)).sum(-1)
-    return cv2.blur(diff, (5, 5)) > change
+    ``change`` grey levels (summed over the channels, mean of a 5x5 box, edges mirrored).
+
+    Integer sums, so the comparison is exact on every CPU."""
+    diff = np.abs(rgb.astype(np.int32) - no_contact.astype(np.int32)).sum(-1)
+    padded = np.pad(diff, 2, mode="reflect")
+    rows = np.cumsum(np.pad(padded, ((1, 0), (0, 0))), 0)
+    rows = rows[5:] - rows[:-5]
+    box = np.cumsum(np.pad(rows, ((0, 0), (1, 0))), 1)
+    box = box[:, 5:] - box[:, :-5]
+    return box > change * 25
+
+
+# Learned perception computes in float64 and rounds its outputs to multiples of 2^-OUTPUT_BITS
+# (of mm for heights, of one for normals and gradients): float32 convolutions and matrix
+# products differ per CPU and thread count in their last bits, float64 ones by ~1e-15, which
+# the rounding hides (a value flips only within 1e-15 of a rounding boundary), so every machine
+# perceives the same arrays (docs/reproducibility.md).
+OUTPUT_BITS = 16
+
+
+def rounded(x: np.ndarray, bits: int = OUTPUT_BITS) -> np.ndarray:
+    """float64 values rounded to multiples of 2^-bits, as float32."""
+    scale = 2.0 ** bits
+    return (np.round(np.asarray(x, dtype=np.float64) * scale) / scale).astype(np.float32)

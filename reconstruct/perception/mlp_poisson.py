@@ -10,13 +10,14 @@ above ``mask_fraction`` of its maximum (and above ``mask_min``); normals come fr
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 from torch import nn
 
-from reconstruct.perception.base import GelGeometry, changed_pixels, check_images
+from reconstruct.perception.base import GelGeometry, changed_pixels, check_images, rounded
 from reconstruct.perception.poisson import integrate_gradients, normals_from_gradients
 
 DIFF_SCALE = 1.0 / 64.0
@@ -85,7 +86,7 @@ class MLPPoisson:
 
     def __init__(self, model: GradientMLP, config: MLPPoissonConfig, rows: int, cols: int,
                  pixel_size: float) -> None:
-        self.model = model.eval()
+        self.model = copy.deepcopy(model).double().eval()  # float64: see base.rounded
         self.config = config
         self.rows, self.cols, self.pixel_size = rows, cols, pixel_size
 
@@ -95,8 +96,8 @@ class MLPPoisson:
         r0, r1, c0, c1 = box
         feats = pixel_features(rgb, no_contact)[r0:r1, c0:c1]
         with torch.inference_mode():
-            g = self.model(torch.from_numpy(feats.reshape(-1, 5))).numpy()
-        g = g.reshape(r1 - r0, c1 - c0, 2).astype(np.float64)
+            g = self.model(torch.from_numpy(feats.reshape(-1, 5)).double()).numpy()
+        g = rounded(g.reshape(r1 - r0, c1 - c0, 2)).astype(np.float64)
         return g[..., 0], g[..., 1]
 
     def __call__(self, rgb: np.ndarray, no_contact: np.ndarray) -> GelGeometry:
@@ -111,7 +112,8 @@ class MLPPoisson:
                 continue
             r0, r1, c0, c1 = box
             gx, gy = self.gradients(rgb[i], no_contact, box)
-            height[i, r0:r1, c0:c1] = np.maximum(integrate_gradients(gx, gy), 0) * self.pixel_size
+            h = rounded(np.maximum(integrate_gradients(gx, gy), 0))
+            height[i, r0:r1, c0:c1] = h * np.float32(self.pixel_size)
             normal[i, r0:r1, c0:c1] = normals_from_gradients(gx, gy)
         top = height.reshape(k, -1).max(axis=1) if k else np.zeros(0)
         cut = np.maximum(self.config.mask_fraction * top, self.config.mask_min)

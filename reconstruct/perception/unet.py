@@ -9,6 +9,7 @@ no-contact frame, plus the pixel position (the optics' colour change depends on 
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -17,7 +18,7 @@ from scipy import ndimage
 from torch import nn
 from torch.nn import functional as F  # noqa: N812 - the usual name
 
-from reconstruct.perception.base import GelGeometry, changed_pixels, check_images
+from reconstruct.perception.base import GelGeometry, changed_pixels, check_images, rounded
 
 DIFF_SCALE = 1.0 / 64.0  # grey levels -> network units of the colour change
 # The mask's clean-up (chosen on the training objects held out, see docs/perception.md):
@@ -28,6 +29,9 @@ DIFF_SCALE = 1.0 / 64.0  # grey levels -> network units of the colour change
 EVIDENCE = 0.01
 CHANGE = 15.0
 MIN_COMPONENT = 0.25
+# Inference runs in float64 with rounded outputs (base.rounded, the same on every CPU); it
+# costs ~370 ms per image on one core instead of ~60 in float32 (float64 convolutions have no
+# oneDNN kernels; batch 1 is fastest).
 
 
 @dataclass(frozen=True)
@@ -111,9 +115,14 @@ def input_channels(rgb: np.ndarray, no_contact: np.ndarray) -> torch.Tensor:
     img = torch.from_numpy(np.ascontiguousarray(rgb)).float().permute(0, 3, 1, 2)
     ref = torch.from_numpy(np.ascontiguousarray(no_contact)).float().permute(2, 0, 1)[None]
     k, _, h, w = img.shape
-    ys = torch.linspace(-1, 1, h).view(1, 1, h, 1).expand(k, 1, h, w)
-    xs = torch.linspace(-1, 1, w).view(1, 1, 1, w).expand(k, 1, h, w)
+    ys = _positions(h).view(1, 1, h, 1).expand(k, 1, h, w)
+    xs = _positions(w).view(1, 1, 1, w).expand(k, 1, h, w)
     return torch.cat([img / 255.0 - 0.5, (img - ref) * DIFF_SCALE, xs, ys], 1)
+
+
+def _positions(n: int) -> torch.Tensor:
+    """n float32 positions from -1 to 1 (correctly rounded, the same on every CPU)."""
+    return torch.from_numpy((np.arange(n) * (2.0 / max(n - 1, 1)) - 1.0).astype(np.float32))
 
 
 class UNetPerception:
@@ -122,8 +131,8 @@ class UNetPerception:
     name = "unet"
 
     def __init__(self, model: TactileUNet, rows: int, cols: int, mask_logit: float = 0.0,
-                 batch: int = 4) -> None:
-        self.model = model.eval()
+                 batch: int = 1) -> None:
+        self.model = copy.deepcopy(model).double().eval()  # float64: see base.rounded
         self.rows, self.cols, self.batch = rows, cols, batch
         self.mask_logit = mask_logit  # contact where the mask head's logit exceeds this
 
@@ -132,13 +141,15 @@ class UNetPerception:
         outs = []
         with torch.inference_mode():
             for i in range(0, len(rgb), self.batch):
-                outs.append(self.model(input_channels(rgb[i:i + self.batch], no_contact)))
+                x = input_channels(rgb[i:i + self.batch], no_contact).double()
+                outs.append(self.model(x))
         out = (torch.cat(outs) if outs else torch.zeros(0, 5, self.rows, self.cols)).numpy()
         mask = np.zeros((len(out), self.rows, self.cols), bool)
         for i, raw in enumerate(out[:, 4] > self.mask_logit):
             mask[i] = clean_mask(raw, changed_pixels(rgb[i], no_contact, CHANGE))
-        height = np.where(mask, out[:, 0] * 1e-3, 0).astype(np.float32)
-        return GelGeometry(height, mask, np.ascontiguousarray(out[:, 1:4].transpose(0, 2, 3, 1)))
+        height = np.where(mask, rounded(out[:, 0]) * np.float32(1e-3), 0).astype(np.float32)
+        normal = rounded(out[:, 1:4].transpose(0, 2, 3, 1))
+        return GelGeometry(height, mask, np.ascontiguousarray(normal))
 
 
 def clean_mask(mask: np.ndarray, changed: np.ndarray, evidence: float = EVIDENCE,

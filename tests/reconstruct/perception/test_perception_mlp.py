@@ -22,7 +22,8 @@ def test_mlp_predicts_the_gradients_of_held_out_presses(presses, mlp_weights):
     for k in range(len(touches)):
         inside = touches.mask[k]
         gy, gx = np.gradient(touches.gel[k].astype(np.float64) / sensor["pixel_size"])
-        feats = torch.from_numpy(pixel_features(touches.rgb[k], touches.no_contact)[inside])
+        feats = pixel_features(touches.rgb[k], touches.no_contact)[inside]
+        feats = torch.from_numpy(feats).double()
         with torch.inference_mode():
             g = model(feats).numpy()
         truth = np.stack([gx[inside], gy[inside]], -1)
