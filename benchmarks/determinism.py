@@ -17,6 +17,8 @@ to the default run and the largest difference where they are not:
     normal    virtual-camera normal maps
     gel       deformed gel height maps
     rgb       tactile images (uint8)
+    unet      depth, normals and mask the shipped U-Net perceives from rgb and the no-contact
+              frame (``--perception unet``)
 
 A stage that differs only where an earlier one does is inherited; the first differing stage is
 where the machines diverge.
@@ -52,19 +54,24 @@ VARIANTS: dict[str, dict[str, str]] = {
     },
     "zen": {"OPENBLAS_CORETYPE": "Zen", "NPY_DISABLE_CPU_FEATURES": "X86_V4",
             "OPENCV_IPP": "disabled"},
+    # torch's, oneDNN's and MKL's generic kernels instead of the AVX2 ones tactbench pins
+    "torch-generic": {"ATEN_CPU_CAPABILITY": "default", "ONEDNN_MAX_CPU_ISA": "SSE41",
+                      "MKL_CBWR": "COMPATIBLE"},
 }
-STAGES = ("mesh", "cand", "pose", "height", "depth", "normal", "gel", "rgb")
+STAGES = ("mesh", "cand", "pose", "height", "depth", "normal", "gel", "rgb", "unet")
 
 
 def _stage_arrays(object_id: str, touches: int) -> dict[str, np.ndarray]:
     """Every stage's arrays of one object, computed in this process."""
     from dataclasses import replace
 
+    from reconstruct.perception import perceive_camera
     from tactbench.contact import simulate_contacts
     from tactbench.contact.sampling import poisson_disk_candidates
     from tactbench.pipeline import GenerateConfig, render_touches
     from tactbench.seeding import object_seed
     from tactbench.sensor.calibration import load_calibration
+    from tactbench.sensor.optics import no_contact_frame
     from tactbench.sensor.presets import get_sensor
     from tactbench.shapes import load_object_mesh, resolve_shapes
 
@@ -81,9 +88,12 @@ def _stage_arrays(object_id: str, touches: int) -> dict[str, np.ndarray]:
     contacts = simulate_contacts(world, np.zeros(3), sensor, config.contact, seed=seed)
     gel, rgb = render_touches(contacts.height, contacts.press_depth, sensor, config,
                               calibration, seed)
+    frame = no_contact_frame(calibration, sensor, config.optics, np.random.default_rng([seed, 1]))
+    depth, normal, mask, _ = perceive_camera("unet", rgb, frame, sensor.to_dict())
     return {"mesh": np.concatenate([mesh.vertices.ravel(), mesh.faces.ravel()]),
             "cand": cand, "pose": contacts.pose, "height": contacts.height,
-            "depth": contacts.depth, "normal": contacts.normal, "gel": gel, "rgb": rgb}
+            "depth": contacts.depth, "normal": contacts.normal, "gel": gel, "rgb": rgb,
+            "unet": np.concatenate([depth.ravel(), normal.ravel(), mask.ravel()])}
 
 
 def _run_variant(name: str, objects: list[str], touches: int, out: Path) -> None:
@@ -112,6 +122,9 @@ def main() -> None:
     args = parser.parse_args()
     objects = args.objects.split(",")
     if args.save:
+        from tactbench.executor import pin_cpu_paths
+
+        pin_cpu_paths()  # as the CLI does (a variant's own setting is kept)
         np.savez(args.save, **{f"{o}/{k}": v for o in objects
                                for k, v in _stage_arrays(o, args.touches).items()})
         return

@@ -49,7 +49,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         raise TactbenchError(f"--noise {args.noise} grey levels is outside 0-50; the default is 2")
     optics = replace(OpticsConfig(), shadows=args.shadows, noise_std=args.noise)
     config = replace(base, contact=contact, optics=optics)
-    specs = resolve_shapes(args.shapes, args.per_category, args.first_seed)
+    specs = resolve_shapes(args.shapes, args.per_category, args.first_seed, args.up_axis)
     out = Path(args.out)
     writable_folder(out.parent, "--out")
     results = generate(specs, config, out, jobs=args.jobs, show_progress=not args.quiet,
@@ -223,11 +223,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     gen = sub.add_parser("generate", help="simulate touches on meshes and write an HDF5 dataset")
     gen.add_argument("--shapes", default="ci",
-                     help="ci | bench-v1 | comma list of categories | folder or manifest PATH")
+                     help="ci | bench-v1 | open-v1 | ci-open | comma list of categories | "
+                          "folder or manifest PATH")
     gen.add_argument("--per-category", type=int, default=None,
                      help="objects per category (category lists and named sets)")
     gen.add_argument("--first-seed", type=int, default=0,
                      help="first shape seed of a category list (training seeds: 10000+)")
+    gen.add_argument("--up-axis", default=None,
+                     help="the mesh files' axis that points up: y (default, as ShapeNet), z "
+                          "(most robotics meshes), x, or --up-axis=-z etc.; a manifest's up "
+                          "column wins")
     gen.add_argument("--touches", type=int, default=50, help="touches kept per object")
     gen.add_argument("--max-touches", type=int, default=300, help="cap on touches per object")
     gen.add_argument("--oversample", type=float, default=5.0,

@@ -94,6 +94,7 @@ def simulate_object(
         prompt=spec.prompt,
         source=spec.source,
         seed=-1 if spec.seed is None else int(spec.seed),
+        up=spec.up,
         scale=float(config.scale),
         vertices=np.asarray(mesh.vertices, dtype=np.float64),
         faces=np.asarray(mesh.faces, dtype=np.int32),

@@ -126,6 +126,7 @@ def read_object(group: h5py.Group, touches: int | None = None) -> ObjectRecord:
         faces=group[MESH_GROUP]["faces"][()],
         touches=TouchSet(**arrays),
         warnings=tuple(from_json(_py(a["warnings"]))),
+        up=_py(a.get("up", "y")),
     )
 
 
@@ -244,7 +245,7 @@ class Dataset:
     def summary(self) -> list[dict[str, Any]]:
         """One cheap dict per object (attributes, array shapes, contact areas and press depths).
 
-        Keys: object_id, category, prompt, source, seed, scale (m per normalised unit),
+        Keys: object_id, category, prompt, source, seed, up, scale (m per normalised unit),
         n_touches, n_vertices, n_faces, image_shape [H, W], mean_contact_area_mm2,
         mean_press_depth_mm (NaN when no touches), n_warnings.
         """
@@ -264,6 +265,7 @@ class Dataset:
                     "prompt": _py(a["prompt"]),
                     "source": _py(a["source"]),
                     "seed": None if seed == NO_SEED else seed,
+                    "up": _py(a.get("up", "y")),
                     "scale": float(a["scale"]),
                     "n_touches": int(a["n_touches"]),
                     "n_vertices": int(g[MESH_GROUP]["vertices"].shape[0]),

@@ -160,6 +160,7 @@ class ObjectRecord:
         prompt: text prompt for reconstruction (e.g. "a mug").
         source: where the mesh came from (procedural generator name or file path).
         seed: seed of the object's random choices, or None (stored as -1).
+        up: the source mesh's axis that was turned to +y ("y": none turned).
         scale: metres per normalised unit (world = normalised x scale).
         vertices: (V,3) float64 mesh vertices in the normalised frame.
         faces: (F,3) int32 vertex indices.
@@ -177,12 +178,13 @@ class ObjectRecord:
     faces: np.ndarray
     touches: TouchSet
     warnings: tuple[str, ...] = field(default=())
+    up: str = "y"
 
     def __post_init__(self) -> None:
         oid = self.object_id
         if not isinstance(oid, str) or not OBJECT_ID_RE.match(oid):
             raise ValueError(f"object_id {oid!r} must match {OBJECT_ID_RE.pattern}")
-        for name in ("category", "prompt", "source"):
+        for name in ("category", "prompt", "source", "up"):
             if not isinstance(getattr(self, name), str):
                 raise ValueError(f"ObjectRecord.{name} must be str, got "
                                  f"{type(getattr(self, name)).__name__}")

@@ -85,6 +85,7 @@ def write_object_group(parent: h5py.Group, record: ObjectRecord) -> h5py.Group:
     g.attrs["prompt"] = record.prompt
     g.attrs["source"] = record.source
     g.attrs["seed"] = np.int64(NO_SEED if record.seed is None else record.seed)
+    g.attrs["up"] = record.up
     g.attrs["scale"] = np.float64(record.scale)
     g.attrs["n_touches"] = np.int64(len(record.touches))
     g.attrs["warnings"] = json.dumps(list(record.warnings))

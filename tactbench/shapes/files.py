@@ -16,7 +16,9 @@ from tactbench.shapes.specs import ObjectSpec, ShapeWarning, dedupe_ids, prompt_
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb")
 MANIFEST_SUFFIXES = (".csv", ".json")
-MANIFEST_COLUMNS = ("path", "category", "prompt", "object_id", "id")
+# up: the mesh axis that points up (default: --up-axis, else y); origin and licence are
+# recorded for the reader only (the shipped open-v1 manifest has them).
+MANIFEST_COLUMNS = ("path", "category", "prompt", "object_id", "id", "up", "origin", "licence")
 SHAPENET_SYNSETS: dict[str, str] = {
     "02876657": "bottle",
     "02880940": "bowl",
@@ -35,19 +37,21 @@ def _folder_category(folder_name: str) -> str:
     return SHAPENET_SYNSETS.get(name, "unknown")
 
 
-def _file_spec(path: Path, category: str, prompt: str | None, object_id: str) -> ObjectSpec:
+def _file_spec(path: Path, category: str, prompt: str | None, object_id: str,
+               up: str = "y") -> ObjectSpec:
     source = str(path)
-    return ObjectSpec(object_id, category, prompt or prompt_for(category), source, None, source)
+    return ObjectSpec(object_id, category, prompt or prompt_for(category), source, None, source,
+                      up)
 
 
-def specs_from_file(path: Path) -> list[ObjectSpec]:
+def specs_from_file(path: Path, up: str = "y") -> list[ObjectSpec]:
     """One spec for a single mesh file; category from its parent folder name."""
     path = path.resolve()
     category = _folder_category(path.parent.name)
-    return [_file_spec(path, category, None, safe_id(path.stem))]
+    return [_file_spec(path, category, None, safe_id(path.stem), up)]
 
 
-def specs_from_folder(folder: Path) -> list[ObjectSpec]:
+def specs_from_folder(folder: Path, up: str = "y") -> list[ObjectSpec]:
     """Specs of every mesh below ``folder`` (recursive, sorted by relative path).
 
     ShapeNetCore.v2 files ``<synset>/<id>/models/model_normalized.obj`` take their category
@@ -96,7 +100,7 @@ def specs_from_folder(folder: Path) -> list[ObjectSpec]:
             f"folders of {', '.join(CATEGORIES)}"
         )
     ids = dedupe_ids(r[2] for r in rows)
-    return [_file_spec(p, cat, None, oid) for (p, cat, _), oid in zip(rows, ids, strict=True)]
+    return [_file_spec(p, cat, None, oid, up) for (p, cat, _), oid in zip(rows, ids, strict=True)]
 
 
 def _read_manifest_rows(manifest: Path) -> list[dict]:
@@ -152,8 +156,9 @@ def _check_columns(manifest: Path, fields: list[str]) -> None:
         )
 
 
-def specs_from_manifest(manifest: Path) -> list[ObjectSpec]:
-    """Specs from a .csv / .json manifest with path, category and optional prompt, object_id.
+def specs_from_manifest(manifest: Path, up: str = "y") -> list[ObjectSpec]:
+    """Specs from a .csv / .json manifest with path, category and optional prompt, object_id,
+    up (the mesh axis that points up; ``up`` where a row has none).
 
     Relative paths are relative to the manifest's folder. A missing category becomes
     "unknown"; a missing prompt comes from the category.
@@ -190,7 +195,8 @@ def specs_from_manifest(manifest: Path) -> list[ObjectSpec]:
                 category,
                 row.get("prompt") or None,
                 safe_id(row.get("object_id") or row.get("id") or path.stem),
+                (row.get("up") or up).lower(),
             )
         )
     ids = dedupe_ids(r[3] for r in out)
-    return [_file_spec(p, c, pr, oid) for (p, c, pr, _), oid in zip(out, ids, strict=True)]
+    return [_file_spec(p, c, pr, oid, u) for (p, c, pr, _, u), oid in zip(out, ids, strict=True)]

@@ -9,6 +9,22 @@ from tactbench.errors import TactbenchError
 from tactbench.vec import norm, quantize
 
 VERTEX_STEP = 2.0**-26  # normalised units
+# Proper rotations (exact: signed permutations) taking the named axis of a mesh to +y.
+UP_ROTATIONS: dict[str, np.ndarray] = {
+    "y": np.eye(3),
+    "-y": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
+    "z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
+    "-z": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
+    "x": np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]),
+    "-x": np.array([[0.0, 1, 0], [-1, 0, 0], [0, 0, 1]]),
+}
+
+
+def turn_up(mesh: trimesh.Trimesh, up: str) -> trimesh.Trimesh:
+    """A copy of ``mesh`` turned so that its axis ``up`` ("z", "-x", ...) points along +y."""
+    rot = UP_ROTATIONS[up]
+    return trimesh.Trimesh(np.asarray(mesh.vertices, np.float64) @ rot.T,
+                           np.asarray(mesh.faces).copy(), process=False)
 
 
 def normalize_mesh(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, np.ndarray, float]:

@@ -1,4 +1,4 @@
-"""Seeded procedural shapes: the six benchmark categories and six extra prior categories.
+"""Seeded procedural shapes: six benchmark categories, six extra prior ones and four open-world.
 
 ``make_shape(category, seed)`` draws a frozen parameter set from the seed, builds the solid in
 centimetres with ``trimesh.creation`` primitives and manifold3d booleans, and returns it in the
@@ -9,6 +9,9 @@ along +y; the camera's lens points along +z; the guitar's neck points along +y, 
 they only widen the corpus the 2D normal-map prior is trained on (``PRIOR_CATEGORIES``).
 Cans, cups, lamps, tins and vases stand along +y; an airplane's nose points along +z, its
 wings span x and its fin points up along +y.
+
+``OPEN_CATEGORIES`` (teapot, bucket, wineglass, hammer) appear only in the ``open-v1`` set:
+no learned model trains on them (``open_world.py``).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from tactbench.shapes import (
     hollowware,
     lamp,
     open_vessels,
+    open_world,
     vessels,
 )
 from tactbench.shapes.normalize import normalize_mesh
@@ -37,10 +41,15 @@ from tactbench.shapes.normalize import normalize_mesh
 CATEGORIES: tuple[str, ...] = ("bottle", "bowl", "camera", "guitar", "jar", "mug")
 EXTRA_CATEGORIES: tuple[str, ...] = ("airplane", "can", "cup", "lamp", "tin", "vase")
 PRIOR_CATEGORIES: tuple[str, ...] = CATEGORIES + EXTRA_CATEGORIES
+# open-world categories: in the open-v1 set only, never in any training data (open_world.py)
+OPEN_CATEGORIES: tuple[str, ...] = ("teapot", "bucket", "wineglass", "hammer")
+ALL_CATEGORIES: tuple[str, ...] = PRIOR_CATEGORIES + OPEN_CATEGORIES
 PROMPTS: dict[str, str] = {c: f"a {c}" for c in CATEGORIES}
 PRIOR_PROMPTS: dict[str, str] = {
     c: f"{'an' if c[0] in 'aeiou' else 'a'} {c}" for c in PRIOR_CATEGORIES
 }
+OPEN_PROMPTS: dict[str, str] = {"teapot": "a teapot", "bucket": "a bucket",
+                                "wineglass": "a wine glass", "hammer": "a hammer"}
 
 _REGISTRY: dict[str, tuple[Callable[[np.random.Generator, int], Any], Callable, Callable]] = {
     "bottle": (vessels.sample_bottle, vessels.build_bottle, vessels.describe_bottle),
@@ -56,13 +65,18 @@ _REGISTRY: dict[str, tuple[Callable[[np.random.Generator, int], Any], Callable, 
     "lamp": (lamp.sample_lamp, lamp.build_lamp, lamp.describe_lamp),
     "tin": (containers.sample_tin, containers.build_tin, containers.describe_tin),
     "vase": (hollowware.sample_vase, hollowware.build_vase, hollowware.describe_vase),
+    # open-world categories (open-v1 only)
+    "teapot": (open_world.sample_teapot, open_world.build_teapot, open_world.describe_teapot),
+    "bucket": (open_world.sample_bucket, open_world.build_bucket, open_world.describe_bucket),
+    "wineglass": (open_world.sample_glass, open_world.build_glass, open_world.describe_glass),
+    "hammer": (open_world.sample_hammer, open_world.build_hammer, open_world.describe_hammer),
 }
 
 
 def _check(category: str, seed: int) -> None:
     if category not in _REGISTRY:
         raise TactbenchError(
-            f"unknown shape category '{category}'; choose one of {', '.join(PRIOR_CATEGORIES)}"
+            f"unknown shape category '{category}'; choose one of {', '.join(ALL_CATEGORIES)}"
         )
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise TactbenchError(f"shape seed must be a non-negative integer, got {seed!r}")

@@ -2,7 +2,10 @@
 
 Named sets are fixed forever: ``ci`` is seed 0 of each category (6 objects), ``bench-v1``
 seeds 0..9 of each category (60 objects). Learned priors train on ``train_seeds()``
-(10000..19999), which never overlap benchmark seeds.
+(10000..19999), which never overlap benchmark seeds. ``open-v1`` (24 objects) holds what no
+learned model here trains on: seeds 0..2 of the four open-world categories and the twelve real
+meshes of ``assets/meshes/manifest.csv`` (with their up axes); ``ci-open`` is four of them,
+for the CI regression.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from tactbench.assets import assets_dir
 from tactbench.errors import TactbenchError, short_reason
 from tactbench.shapes.files import (
     MANIFEST_SUFFIXES,
@@ -20,14 +24,21 @@ from tactbench.shapes.files import (
     specs_from_folder,
     specs_from_manifest,
 )
-from tactbench.shapes.normalize import normalize_mesh, validate_mesh
-from tactbench.shapes.procedural import CATEGORIES, PRIOR_CATEGORIES, make_shape
+from tactbench.shapes.normalize import normalize_mesh, turn_up, validate_mesh
+from tactbench.shapes.procedural import ALL_CATEGORIES, CATEGORIES, OPEN_CATEGORIES, make_shape
 from tactbench.shapes.specs import PROCEDURAL, ObjectSpec, procedural_spec
 
 TRAIN_SEED_START = 10000
 TRAIN_SEED_STOP = 20000
-OBJECT_SETS: dict[str, int] = {"ci": 1, "bench-v1": 10}  # seeds 0..n-1 of each category
+OBJECT_SETS: tuple[str, ...] = ("ci", "bench-v1", "open-v1", "ci-open")
+_SEEDS = {"ci": 1, "bench-v1": 10, "open-v1": 3}  # seeds 0..n-1 of each category
+CI_OPEN = ("teapot-0000", "hammer-0000", "bunny", "duck")
 DEFAULT_PER_CATEGORY = 10
+
+
+def open_meshes_manifest() -> Path:
+    """The manifest of the real meshes of ``open-v1`` (``assets/meshes/manifest.csv``)."""
+    return assets_dir() / "meshes" / "manifest.csv"
 
 
 def train_seeds() -> range:
@@ -40,10 +51,15 @@ def _procedural(categories: list[str], n: int, first_seed: int = 0) -> list[Obje
 
 
 def object_set(name: str) -> list[ObjectSpec]:
-    """The named object set ``name`` ("ci" or "bench-v1"), ordered by category then seed."""
+    """The named object set ``name`` (one of ``OBJECT_SETS``): procedural objects ordered by
+    category then seed, then (open sets) the real meshes in manifest order."""
     if name not in OBJECT_SETS:
         raise TactbenchError(f"unknown object set '{name}'; choose one of {', '.join(OBJECT_SETS)}")
-    return _procedural(list(CATEGORIES), OBJECT_SETS[name])
+    if name in ("ci", "bench-v1"):
+        return _procedural(list(CATEGORIES), _SEEDS[name])
+    specs = _procedural(list(OPEN_CATEGORIES), _SEEDS["open-v1"])
+    specs += specs_from_manifest(open_meshes_manifest())
+    return specs if name == "open-v1" else [s for s in specs if s.object_id in CI_OPEN]
 
 
 def _truncate(specs: list[ObjectSpec], per_category: int | None) -> list[ObjectSpec]:
@@ -59,14 +75,15 @@ def _truncate(specs: list[ObjectSpec], per_category: int | None) -> list[ObjectS
 
 
 def resolve_shapes(arg: str, per_category: int | None = None,
-                   first_seed: int = 0) -> list[ObjectSpec]:
+                   first_seed: int = 0, up: str | None = None) -> list[ObjectSpec]:
     """Objects named by a ``--shapes`` argument.
 
-    ``arg`` is a named set ("ci", "bench-v1"), a comma list of categories ("bottle,mug":
+    ``arg`` is a named set (``OBJECT_SETS``), a comma list of categories ("bottle,mug":
     seeds ``first_seed`` .. ``first_seed`` + N - 1 each, N = ``per_category`` or 10; any of
-    the twelve categories, the six extra ones included), a folder of meshes, a mesh file, or
-    a .csv / .json manifest. ``per_category`` keeps at most that many objects per category
-    (for named sets, folders and manifests).
+    the sixteen categories), a folder of meshes, a mesh file, or a .csv / .json manifest.
+    ``per_category`` keeps at most that many objects per category (for named sets, folders
+    and manifests). ``up`` (``--up-axis``) is the mesh files' axis that points up (a
+    manifest's ``up`` column wins); named sets and procedural objects fix their own.
     """
     if per_category is not None and (
         isinstance(per_category, bool)
@@ -82,10 +99,14 @@ def resolve_shapes(arg: str, per_category: int | None = None,
             f"no shapes given; use a named set ({', '.join(OBJECT_SETS)}), categories such as "
             "'bottle,mug', a folder or a manifest"
         )
+    tokens = [t.strip().lower() for t in arg.split(",")]
+    if up is not None and (arg in OBJECT_SETS or all(t in ALL_CATEGORIES for t in tokens)):
+        raise TactbenchError(
+            f"--up-axis is for mesh files; {arg!r} fixes its own orientation (+y up, and the "
+            "up column of assets/meshes/manifest.csv); drop --up-axis")
     if arg in OBJECT_SETS:
         return _truncate(object_set(arg), per_category)
-    tokens = [t.strip().lower() for t in arg.split(",")]
-    if all(t in PRIOR_CATEGORIES for t in tokens):
+    if all(t in ALL_CATEGORIES for t in tokens):
         n = DEFAULT_PER_CATEGORY if per_category is None else int(per_category)
         if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed < 0:
             raise TactbenchError(f"the first seed must be a whole number >= 0, got {first_seed}")
@@ -96,17 +117,18 @@ def resolve_shapes(arg: str, per_category: int | None = None,
             )
         return _procedural(list(dict.fromkeys(tokens)), n, first_seed)
     path = Path(arg).expanduser()
+    axis = up or "y"
     if path.is_dir():
-        return _truncate(specs_from_folder(path), per_category)
+        return _truncate(specs_from_folder(path, axis), per_category)
     if path.is_file():
         if path.suffix.lower() in MANIFEST_SUFFIXES:
-            return _truncate(specs_from_manifest(path), per_category)
-        return specs_from_file(path)
+            return _truncate(specs_from_manifest(path, axis), per_category)
+        return specs_from_file(path, axis)
     if re.fullmatch(r"[A-Za-z0-9_\-, ]+", arg) and not any(c in arg for c in "/\\."):
-        unknown = [t for t in tokens if t not in PRIOR_CATEGORIES]
+        unknown = [t for t in tokens if t not in ALL_CATEGORIES]
         raise TactbenchError(
             f"unknown shape category {', '.join(repr(u) for u in unknown)}; valid categories "
-            f"are {', '.join(PRIOR_CATEGORIES)} (or a named set {', '.join(OBJECT_SETS)}, a "
+            f"are {', '.join(ALL_CATEGORIES)} (or a named set {', '.join(OBJECT_SETS)}, a "
             "folder or a manifest)"
         )
     raise TactbenchError(
@@ -124,7 +146,8 @@ def load_object_mesh(spec: ObjectSpec) -> tuple[trimesh.Trimesh, list[str]]:
     if spec.source == PROCEDURAL:
         if spec.seed is None:
             raise TactbenchError(f"procedural object {spec.object_id} has no seed")
-        return make_shape(spec.category, int(spec.seed)), []
+        shape = make_shape(spec.category, int(spec.seed))
+        return (shape if spec.up == "y" else normalize_mesh(turn_up(shape, spec.up))[0]), []
     path = Path(spec.path or spec.source)
     if not path.is_file():
         raise TactbenchError(f"mesh file {path} does not exist; fix the path or the manifest")
@@ -146,5 +169,5 @@ def load_object_mesh(spec: ObjectSpec) -> tuple[trimesh.Trimesh, list[str]]:
         process=False,
     )
     warnings = validate_mesh(mesh, str(path))
-    normalised, _, _ = normalize_mesh(mesh)
+    normalised, _, _ = normalize_mesh(turn_up(mesh, spec.up))
     return normalised, warnings

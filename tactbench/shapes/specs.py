@@ -7,9 +7,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from tactbench.errors import TactbenchError
-from tactbench.shapes.procedural import PROMPTS
+from tactbench.shapes.procedural import OPEN_PROMPTS, PROMPTS
 
 PROCEDURAL = "procedural"
+# Axis names ``--up-axis`` and the manifests' ``up`` column take: the mesh file's axis that
+# points up (the benchmark's frame has +y up, as ShapeNet).
+UP_AXES = ("y", "z", "x", "-y", "-z", "-x")
 
 
 class ShapeWarning(UserWarning):
@@ -26,7 +29,8 @@ class ObjectSpec:
 
     ``source`` is ``"procedural"`` (then ``seed`` is set and ``path`` is None) or the mesh
     file path (then ``path`` is the same absolute path and ``seed`` is None). ``object_id`` is
-    unique within a set and safe as a file name and HDF5 group name.
+    unique within a set and safe as a file name and HDF5 group name. ``up`` is the mesh's own
+    axis that points up (one of ``UP_AXES``); loading turns it to +y.
     """
 
     object_id: str
@@ -35,6 +39,7 @@ class ObjectSpec:
     source: str
     seed: int | None
     path: str | None
+    up: str = "y"
 
     def __post_init__(self) -> None:
         if not 1 <= len(self.object_id) <= MAX_ID_CHARS:
@@ -46,6 +51,11 @@ class ObjectSpec:
                 f"object {self.object_id}: the prompt must be one line of at most "
                 f"{MAX_PROMPT_CHARS} characters without control characters (it has "
                 f"{len(self.prompt)}); shorten it or remove the control characters")
+        if self.up not in UP_AXES:
+            raise TactbenchError(
+                f"object {self.object_id}: up axis {self.up!r} is not one of "
+                f"{', '.join(UP_AXES)}; name the mesh axis that points up (z for most "
+                "robotics meshes)")
 
 
 def procedural_spec(category: str, seed: int) -> ObjectSpec:
@@ -56,8 +66,8 @@ def procedural_spec(category: str, seed: int) -> ObjectSpec:
 
 def prompt_for(category: str) -> str:
     """Text prompt of a category: the benchmark prompt, "a/an <category>" or "an object"."""
-    if category in PROMPTS:
-        return PROMPTS[category]
+    if category in PROMPTS or category in OPEN_PROMPTS:
+        return {**PROMPTS, **OPEN_PROMPTS}[category]
     if not category or category == "unknown":
         return "an object"
     article = "an" if category[0].lower() in "aeiou" else "a"

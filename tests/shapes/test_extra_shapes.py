@@ -11,6 +11,7 @@ from shape_checks import assert_normalised_solid, first_hit_down, section, secti
 
 from tactbench.errors import TactbenchError
 from tactbench.shapes import (
+    ALL_CATEGORIES,
     CATEGORIES,
     EXTRA_CATEGORIES,
     PRIOR_CATEGORIES,
@@ -213,7 +214,7 @@ def test_revolved_profiles_are_simple(seed):
 
 
 def test_bad_category_lists_all():
-    with pytest.raises(TactbenchError, match=", ".join(PRIOR_CATEGORIES)):
-        make_shape("teapot", 0)
+    with pytest.raises(TactbenchError, match=", ".join(ALL_CATEGORIES)):
+        make_shape("kettle", 0)
     with pytest.raises(TactbenchError, match="non-negative integer"):
         make_shape("airplane", -1)

@@ -138,10 +138,10 @@ def test_camera_lens_protrudes(seed):
 
 def test_bad_category_and_seed():
     with pytest.raises(TactbenchError, match="bottle, bowl, camera, guitar, jar, mug"):
-        make_shape("teapot", 0)
+        make_shape("kettle", 0)
     with pytest.raises(TactbenchError, match="non-negative integer"):
         make_shape("mug", -1)
     with pytest.raises(TactbenchError, match="non-negative integer"):
         sample_params("mug", 1.5)
     with pytest.raises(TactbenchError, match="unknown shape category"):
-        describe("teapot", 0)
+        describe("kettle", 0)

@@ -85,7 +85,7 @@ def test_resolve_named_and_categories():
         resolve_shapes("mug", per_category=0)
 
 
-@pytest.mark.parametrize("arg", ["mugs", "bottle,teapot", "Cups"])
+@pytest.mark.parametrize("arg", ["mugs", "bottle,kettle", "Cups"])
 def test_unknown_category_lists_valid_ones(arg):
     with pytest.raises(TactbenchError) as info:
         resolve_shapes(arg)

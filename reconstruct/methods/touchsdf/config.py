@@ -14,6 +14,8 @@ from reconstruct.methods.base import MethodConfig
 
 CODE_VERSION = "touchsdf-1"
 """Bumped whenever sampling, the network or training change in a way that alters the weights."""
+ALL_MODEL = "all"
+"""Name of the decoder trained on all twelve training categories together (``all.npz``)."""
 
 
 @dataclass(frozen=True)
@@ -117,8 +119,9 @@ class TouchSDFConfig(MethodConfig):
     resolution: marching-cubes grid points per side over [-0.55, 0.55]^3 (normalised).
     min_component: connected pieces with fewer faces than this fraction of the largest piece's
         are dropped (decoder floaters; a mug's handle, ~10 %, must survive).
-    weights: ``"category"`` picks the decoder of the category named in the prompt ("a mug");
-        a category name forces that decoder.
+    weights: ``"category"`` picks the decoder of the category named in the prompt ("a mug"),
+        or the ``all`` decoder when the prompt names none (or several); a category name or
+        ``"all"`` forces that decoder.
     threads: torch threads during the fit (restored afterwards) so --jobs N == --jobs 1.
     fallback: "hull" (convex hull, noted) or "fail" when the decoded surface is empty.
     """

@@ -10,7 +10,7 @@ import trimesh
 
 from reconstruct.methods.base import BaseMethod, ProgressCallback, add_note
 from reconstruct.methods.hull import convex_hull
-from reconstruct.methods.touchsdf.config import TouchSDFConfig
+from reconstruct.methods.touchsdf.config import ALL_MODEL, TouchSDFConfig
 from reconstruct.methods.touchsdf.fit import fit_code
 from reconstruct.methods.touchsdf.mesh import decode_mesh
 from reconstruct.methods.touchsdf.model import TrainedModel, load_model, weights_dir
@@ -20,26 +20,32 @@ from tactbench.errors import TactbenchError
 
 
 def trained_categories() -> tuple[str, ...]:
-    """The categories with shipped decoder weights (``assets/touchsdf/<category>.npz``)."""
-    return tuple(sorted(p.stem for p in weights_dir().glob("*.npz")))
+    """The categories with their own shipped decoder (``assets/touchsdf/<category>.npz``)."""
+    return tuple(sorted(p.stem for p in weights_dir().glob("*.npz") if p.stem != ALL_MODEL))
 
 
 def category_of(prompt: str, weights: str = "category") -> str:
-    """The category whose decoder to use: ``weights`` if it names one, else from the prompt."""
+    """The decoder to use: ``weights`` if it names one, else the one category the prompt
+    names, else (no category or several) the all-category decoder ``all``."""
     CATEGORIES = trained_categories()  # noqa: N806 - read once per call
+    has_all = (weights_dir() / f"{ALL_MODEL}.npz").is_file()
     if weights != "category":
-        if weights not in CATEGORIES:
+        if weights not in CATEGORIES and not (weights == ALL_MODEL and has_all):
             raise TactbenchError(
-                f"touchsdf weights '{weights}' is not a category; use 'category' or one of "
-                f"{', '.join(CATEGORIES)}")
+                f"touchsdf weights '{weights}' is not a trained decoder; use 'category' or one of "
+                f"{', '.join((*CATEGORIES, ALL_MODEL) if has_all else CATEGORIES)}")
         return weights
     words = re.findall(r"[a-z]+", str(prompt).lower())
     found = [c for c in CATEGORIES if c in words or f"{c}s" in words]
-    if len(found) != 1:
+    if len(found) == 1:
+        return found[0]
+    if not has_all:
         raise TactbenchError(
             f"touchsdf needs exactly one category ({', '.join(CATEGORIES)}) in the prompt, got "
-            f"{prompt!r}; give a prompt such as 'a mug' or set the config's weights")
-    return found[0]
+            f"{prompt!r}, and the all-category decoder {ALL_MODEL}.npz is missing; give a "
+            "prompt such as 'a mug' or train it with `tactbench baseline train touchsdf "
+            "--categories all`")
+    return ALL_MODEL
 
 
 class TouchSDFMethod(BaseMethod):

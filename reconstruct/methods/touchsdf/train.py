@@ -1,9 +1,11 @@
-"""Training of the per-category auto-decoders (``tactbench baseline train touchsdf``).
+"""Training of the auto-decoders (``tactbench baseline train touchsdf``).
 
 ``train(category, config, out_dir, seed)`` samples (or reads from the cache) the SDF samples of
 the first ``config.n_shapes`` training seeds, fits decoder and codes jointly with the clamped
 L1 loss and the code regulariser (DeepSDF), writes ``out_dir/<category>.npz`` and records the
-run in ``out_dir/manifest.json``.
+run in ``out_dir/manifest.json``. ``category`` ``"all"`` (``ALL_MODEL``) trains one decoder on
+the first ``n_shapes`` training seeds of each of the twelve training categories together: the
+model ``touchsdf`` uses for an object of a category it has no decoder for.
 """
 
 from __future__ import annotations
@@ -20,13 +22,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from reconstruct.methods.touchsdf.config import CODE_VERSION, TrainConfig
+from reconstruct.methods.touchsdf.config import ALL_MODEL, CODE_VERSION, TrainConfig
 from reconstruct.methods.touchsdf.data import category_samples, training_seeds
 from reconstruct.methods.touchsdf.mesh import decode_mesh, emd_meshes
 from reconstruct.methods.touchsdf.model import Decoder, save_model, weights_dir
 from reconstruct.threads import torch_threads
 from tactbench.errors import TactbenchError
-from tactbench.shapes import CATEGORIES, make_shape
+from tactbench.shapes import CATEGORIES, PRIOR_CATEGORIES, make_shape
 
 Progress = Callable[[float, str], None]
 
@@ -108,37 +110,44 @@ def train(
     Returns the manifest entry: data seeds, samples, steps, final loss (clamped L1, normalised
     units, mean of the last steps), wall time, code version, config, and the EMD (2048 points,
     normalised units) of the learned codes' meshes (marching cubes at 96^3) to the first
-    ``n_eval`` training shapes, beside the EMD of each shape to a resample of itself (the floor).
+    ``n_eval`` training shapes (for ``all``: the first of each member category), beside the EMD
+    of each shape to a resample of itself (the floor).
     """
-    if category not in CATEGORIES:
-        raise TactbenchError(f"unknown category '{category}'; choose from {', '.join(CATEGORIES)}")
+    if category not in (*CATEGORIES, ALL_MODEL):
+        raise TactbenchError(f"unknown category '{category}'; choose from "
+                             f"{', '.join(CATEGORIES)} or {ALL_MODEL}")
     config = config or TrainConfig()
     out_dir = Path(out_dir) if out_dir is not None else weights_dir()
     t0 = time.monotonic()
     seeds = training_seeds(config.n_shapes)
+    members = PRIOR_CATEGORIES if category == ALL_MODEL else (category,)
+    shapes = [(c, s) for c in members for s in seeds]
 
     def on_data(i: int, n: int) -> None:
         if progress is not None and (i % 10 == 0 or i == n):
             progress(0.0, f"{category}: SDF samples {i}/{n}")
 
     with torch_threads(config.threads):
-        data = category_samples(category, seeds, config.sample, cache_dir, on_data)
+        data = np.concatenate([category_samples(c, seeds, config.sample, cache_dir, on_data)
+                               for c in members])
         t_data = time.monotonic() - t0
         sub = None if progress is None else (lambda f, m: progress(f, f"{category}: {m}"))
         decoder, codes, log = fit_decoder(data, config, seed, sub)
         plain = Decoder.from_plain_state(config.decoder, decoder.plain_state())
         fit_emd, floor = [], []
-        for i in range(min(n_eval, len(seeds))):
-            gt = make_shape(category, seeds[i])
-            fit_emd.append(emd_meshes(decode_mesh(plain, codes[i], 96), gt, 2048, seed=i))
-            floor.append(emd_meshes(gt, gt, 2048, seed=i))
-    save_model(out_dir / f"{category}.npz", decoder, codes, seeds)
+        per_member = min(n_eval if len(members) == 1 else 1, len(seeds))
+        for i in (m * len(seeds) + k for m in range(len(members)) for k in range(per_member)):
+            gt = make_shape(*shapes[i])
+            fit_emd.append(emd_meshes(decode_mesh(plain, codes[i], 96), gt, 2048, seed=int(i)))
+            floor.append(emd_meshes(gt, gt, 2048, seed=int(i)))
+    save_model(out_dir / f"{category}.npz", decoder, codes, [s for _, s in shapes])
     entry = {
         "category": category,
+        "categories": list(members),
         "code_version": CODE_VERSION,
         "seed": seed,
         "data_seeds": [seeds[0], seeds[-1]],
-        "n_shapes": len(seeds),
+        "n_shapes": len(shapes),
         "samples_per_shape": config.sample.n_samples,
         "steps": log["steps_done"],
         "stopped_early": log["stopped_early"],
@@ -179,13 +188,15 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         prog="tactbench baseline train touchsdf",
         description="Train the TouchSDF-style DeepSDF auto-decoders, one per category.")
     p.add_argument("--categories", default=",".join(CATEGORIES),
-                   help="comma list of categories (default: all six)")
+                   help=f"comma list of categories (default: all six); '{ALL_MODEL}' trains one "
+                        "decoder on the twelve training categories together")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default: the shipped assets/touchsdf)")
     p.add_argument("--minutes", type=float, default=None,
                    help="wall-time cap per category for the fit (default: none, run all steps)")
     p.add_argument("--steps", type=int, default=None, help="optimiser steps per category")
-    p.add_argument("--shapes", type=int, default=None, help="training shapes per category")
+    p.add_argument("--shapes", type=int, default=None,
+                   help="training shapes per category (for 'all': per member category)")
     p.add_argument("--seed", type=int, default=0, help="training seed (codes, batches)")
     p.add_argument("--cache", type=Path, default=None,
                    help="SDF sample cache (default: ~/.cache/tactbench/sdf)")
@@ -197,10 +208,11 @@ def main(argv: list[str] | None = None) -> int:
     """Command-line entry: train the requested categories in turn, print one line each."""
     args = build_parser().parse_args(argv)
     cats = [c.strip().lower() for c in str(args.categories).split(",") if c.strip()]
-    bad = [c for c in cats if c not in CATEGORIES]
+    bad = [c for c in cats if c not in (*CATEGORIES, ALL_MODEL)]
     if bad or not cats:
         raise TactbenchError(
-            f"unknown categories {', '.join(bad) or '(none)'}; choose from {', '.join(CATEGORIES)}")
+            f"unknown categories {', '.join(bad) or '(none)'}; choose from {', '.join(CATEGORIES)} "
+            f"or {ALL_MODEL}")
     over: dict[str, Any] = {}
     if args.minutes is not None:
         over["max_minutes"] = float(args.minutes)

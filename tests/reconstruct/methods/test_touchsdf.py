@@ -12,6 +12,7 @@ import trimesh
 
 from reconstruct.methods.base import Method
 from reconstruct.methods.touchsdf.config import (
+    ALL_MODEL,
     DecoderConfig,
     SampleConfig,
     TouchSDFConfig,
@@ -193,15 +194,33 @@ def test_method_follows_the_protocol_and_has_both_profiles():
     assert all(f.name in doc for f in dataclasses.fields(TrainConfig))
 
 
-def test_category_comes_from_the_prompt_or_the_config():
+def _weights(tmp_path, monkeypatch, names: tuple[str, ...]) -> None:
+    """Point the assets at a folder holding only the shipped decoders ``names``."""
+    shipped = weights_dir()
+    (tmp_path / "touchsdf").mkdir()
+    for name in names:
+        (tmp_path / "touchsdf" / f"{name}.npz").symlink_to(shipped / f"{name}.npz")
+    monkeypatch.setenv("TACTBENCH_ASSETS", str(tmp_path))
+
+
+def test_category_comes_from_the_prompt_or_the_config(tmp_path, monkeypatch):
+    _weights(tmp_path, monkeypatch, ("bottle", "jar", "mug", ALL_MODEL))
     assert category_of("a mug") == "mug" and category_of("Two Bottles!") == "bottle"
     assert category_of("anything", "jar") == "jar"
-    with pytest.raises(TactbenchError, match="exactly one category"):
-        category_of("a teapot")
-    with pytest.raises(TactbenchError, match="exactly one category"):
-        category_of("a mug or a jar")
-    with pytest.raises(TactbenchError, match="not a category"):
+    assert category_of("a teapot") == ALL_MODEL  # no category of its own: the all decoder
+    assert category_of("a mug or a jar") == ALL_MODEL
+    assert category_of("a mug", ALL_MODEL) == ALL_MODEL
+    with pytest.raises(TactbenchError, match="not a trained decoder"):
         category_of("a mug", "teapot")
+
+
+def test_without_the_all_decoder_the_prompt_must_name_one_category(tmp_path, monkeypatch):
+    _weights(tmp_path, monkeypatch, ("mug", "jar"))
+    assert category_of("a mug") == "mug"
+    with pytest.raises(TactbenchError, match="all.npz is missing"):
+        category_of("a teapot")
+    with pytest.raises(TactbenchError, match="not a trained decoder"):
+        category_of("a mug", ALL_MODEL)
 
 
 def test_an_empty_decoded_surface_falls_back_to_the_hull(mug_model):
