@@ -68,6 +68,22 @@ def _teapot_radius(p: TeapotParams, y: np.ndarray) -> np.ndarray:
     return r * (0.62 + 0.38 * np.sin(np.pi * (0.15 + 0.75 * s)) ** 0.8)
 
 
+def _spout(p: TeapotParams) -> trimesh.Trimesh:
+    """A truncated cone from inside the body's lower part, tilted ``spout_angle`` up along +x."""
+    h = p.height
+    length = p.spout * h
+    cone = trimesh.creation.cone(radius=0.16 * h, height=length * 1.6, sections=32)
+    z0 = float(cone.bounds[0, 2])
+    cutter = box([10 * length, 10 * length, 10 * length], [0.0, 0.0, z0 + length + 5 * length])
+    spout = difference(cone, [cutter])
+    a = np.radians(p.spout_angle)
+    spout.apply_transform(trimesh.geometry.align_vectors([0.0, 0.0, 1.0],
+                                                         [np.cos(a), np.sin(a), 0.0]))
+    y0 = 0.35 * h
+    spout.apply_translation([float(_teapot_radius(p, np.array([y0]))[0]) * 0.6, y0, 0.0])
+    return spout
+
+
 def build_teapot(p: TeapotParams) -> trimesh.Trimesh:
     """Closed teapot body with knob, a tapered spout on +x and a looped handle on -x."""
     h = p.height
@@ -79,16 +95,6 @@ def build_teapot(p: TeapotParams) -> trimesh.Trimesh:
                          [[0.55 * r[-1], lid], [0.3 * rk, lid + 0.3 * rk]],
                          arc(0.0, lid + 1.1 * rk, rk, -np.pi / 2 + 0.6, np.pi / 2, 8)])
     body = revolve_y(profile, SECTIONS, phase=0.5)
-    a = np.radians(p.spout_angle)
-    length = p.spout * h
-    y0 = 0.35 * h
-    x0 = float(_teapot_radius(p, np.array([y0]))[0]) * 0.6
-    axis = np.array([np.cos(a), np.sin(a), 0.0])
-    spout = trimesh.creation.cone(radius=0.16 * h, height=length * 1.6, sections=32)
-    spout = intersection_slab(spout, length)
-    rot = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], axis)
-    spout.apply_transform(rot)
-    spout.apply_translation([x0, y0, 0.0])
     rx = float(r.max())
     tr = 0.05 * h
     th = np.linspace(0.0, 2 * np.pi, 80, endpoint=False)
@@ -97,14 +103,7 @@ def build_teapot(p: TeapotParams) -> trimesh.Trimesh:
     handle = sweep_loop(ellipse(0.0, 0.0, tr, 1.3 * tr, quad_segs=4), path)
     core = revolve_y(np.vstack([[[0.0, -0.1 * h]], np.column_stack([0.97 * r, ys]),
                                 [[0.0, 1.05 * h]]]), 64, phase=0.5)
-    return union([body, difference(handle, [core]), spout])
-
-
-def intersection_slab(cone: trimesh.Trimesh, length: float) -> trimesh.Trimesh:
-    """The part of a +z cone (centred on its axis) between its base and ``length`` along z."""
-    z0 = float(cone.bounds[0, 2])
-    cutter = box([10 * length, 10 * length, 10 * length], [0.0, 0.0, z0 + length + 5 * length])
-    return difference(cone, [cutter])
+    return union([body, difference(handle, [core]), _spout(p)])
 
 
 def describe_teapot(p: TeapotParams) -> str:
