@@ -15,7 +15,8 @@ def _run(capsys, *argv):
 @pytest.mark.parametrize(
     ("argv", "fragment"),
     [
-        (["generate", "--shapes", "teapot"], "unknown shape category"),
+        (["generate", "--shapes", "kettle"], "unknown shape category"),
+        (["generate", "--shapes", "open-v1", "--up-axis", "z"], "--up-axis is for mesh files"),
         (["generate", "--press-depth", "1"], "has no unit"),
         (["generate", "--press-depth", "9mm"], "outside (0, 5mm]"),
         (["generate", "--touches", "0"], "--touches 0"),
@@ -45,6 +46,27 @@ def test_broken_mesh_file_is_reported_and_left_out(capsys, tmp_path):
                         "--out", str(out), "--quiet")
     assert code in (1, 2)
     assert "broken" in err and "Traceback" not in err
+
+
+def test_up_axis_of_a_mesh_file_is_applied_and_recorded(capsys, tmp_path):
+    import trimesh
+
+    from tactbench.dataset import open_dataset
+
+    mesh = tmp_path / "tall.stl"
+    trimesh.creation.box(extents=(0.5, 0.5, 2.0)).export(mesh)
+    code, _, err = _run(capsys, "generate", "--shapes", str(mesh), "--up-axis", "w",
+                        "--out", str(tmp_path / "bad.h5"), "--quiet")
+    assert code == 2 and "up axis 'w'" in err and not (tmp_path / "bad.h5").exists()
+    out = tmp_path / "tall.h5"
+    code, _, _ = _run(capsys, "generate", "--shapes", str(mesh), "--up-axis=-z", "--touches", "3",
+                      "--out", str(out), "--quiet")
+    assert code == 0
+    with open_dataset(out) as ds:
+        (row,) = ds.summary()
+        rec = ds.read("tall")
+    assert row["up"] == "-z" and rec.up == "-z"
+    assert np.argmax(np.ptp(rec.vertices, axis=0)) == 1  # its long z axis stands along y
 
 
 def test_generate_info_show(capsys, tmp_path):
