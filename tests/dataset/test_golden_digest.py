@@ -1,7 +1,9 @@
-"""Golden digests: the `ci` set generated as CI generates it has the committed reference's data.
+"""Golden digests: the `ci` and `ci-open` sets generated as CI generates them have the committed
+reference's data.
 
 benchmarks/reference/ci.json records the content digest (tactbench.dataset.digest) of the first
-20 touches of every `ci` object generated with ``tactbench generate --shapes ci --touches 40``.
+20 touches of every `ci` and `ci-open` object generated with ``tactbench generate --shapes ci
+--touches 40`` (and ``--shapes ci-open``).
 On any machine where the data would differ (a library version outside constraints.txt, a CPU
 code path that changes a touch), this test fails before `tactbench regress` would.
 """
@@ -20,17 +22,18 @@ from tactbench.shapes import resolve_shapes
 REFERENCE = Path(__file__).resolve().parents[2] / "benchmarks" / "reference" / "ci.json"
 
 
-def test_ci_set_matches_the_committed_digests(tmp_path: Path):
+def test_ci_sets_match_the_committed_digests(tmp_path: Path):
     digests = json.loads(REFERENCE.read_text())["digests"]
     touches = int(json.loads(REFERENCE.read_text())["touches"])
     config = GenerateConfig()
     config = replace(config, contact=replace(config.contact, touches=40))
     out = tmp_path / "ci.h5"
-    generate(resolve_shapes("ci"), config, out, jobs=2, show_progress=False)
+    generate(resolve_shapes("ci") + resolve_shapes("ci-open"), config, out, jobs=2,
+             show_progress=False)
     with open_dataset(out) as ds:
         got = {oid: object_digest(ds.read(oid, touches)) for oid in ds.object_ids}
         stored = {oid: ds.stored_digest(oid) for oid in ds.object_ids}
-    assert got == digests
+    assert got == digests and len(got) == 10
     assert all(len(d) == 16 for d in stored.values())
 
 
