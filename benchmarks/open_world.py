@@ -50,13 +50,14 @@ def _table(title: str, groups: dict[str, list[str]], emd: dict[str, dict[str, fl
     print("| " + " | ".join(["", *METHODS]) + " |")
     print("|---" * (len(METHODS) + 1) + "|")
     for name, ids in groups.items():
-        cells = []
+        cells, complete = [], []
         for m in METHODS:
             vals = [emd[m][o] for o in ids if o in emd[m]]
             cells.append(f"{np.mean(vals):.4f}" + ("" if len(vals) == len(ids) else
                                                    f" ({len(vals)}/{len(ids)})") if vals else "n/a")
-        best = min((c for c in cells if c != "n/a"), default=None, key=lambda c: float(c[:6]))
-        cells = [f"**{c}**" if c == best else c for c in cells]
+            complete.append(np.mean(vals) if len(vals) == len(ids) else np.inf)
+        best = int(np.argmin(complete)) if np.isfinite(min(complete)) else -1  # complete only
+        cells = [f"**{c}**" if i == best else c for i, c in enumerate(cells)]
         print(f"| {name} ({len(ids)}) | " + " | ".join(cells) + " |")
 
 

@@ -30,7 +30,7 @@ EVIDENCE = 0.01
 CHANGE = 15.0
 MIN_COMPONENT = 0.25
 # Inference runs in float64 with rounded outputs (base.rounded, the same on every CPU); it
-# costs ~370 ms per image on one core instead of ~60 in float32 (float64 convolutions have no
+# costs ~370 ms per image on one core instead of ~50 in float32 (float64 convolutions have no
 # oneDNN kernels; batch 1 is fastest).
 
 

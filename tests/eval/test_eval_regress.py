@@ -122,7 +122,7 @@ def test_user_errors_are_one_line(tmp_path: Path, capsys):
     assert code == 2 and "failed objects (hull/mug-0000)" in capsys.readouterr().err
 
 
-def test_the_committed_ci_reference_covers_the_ci_set():
+def test_the_committed_ci_reference_covers_the_ci_sets():
     path = Path(__file__).resolve().parents[2] / "benchmarks" / "reference" / "ci.json"
     if not path.exists():
         pytest.skip("benchmarks/reference/ci.json not generated yet")
@@ -131,10 +131,11 @@ def test_the_committed_ci_reference_covers_the_ci_set():
 
     ref = load_reference(path)
     assert (ref["metric"], ref["touches"], ref["profile"]) == ("emd", "20", "cpu-fast")
-    ids = {s.object_id for s in resolve_shapes("ci")}
-    for method in ("hull", "poisson"):
+    ids = {s.object_id for s in resolve_shapes("ci") + resolve_shapes("ci-open")}
+    for method in ("hull", "poisson", "tactile-only", "touchsdf", "touchanything"):
         assert method in installed() and set(ref["entries"][method]) == ids
         assert all(0 < v < 1 for v in ref["entries"][method].values())
+    assert set(ref["digests"]) == ids
 
 
 def test_update_records_the_data_digests(reference: Path):
