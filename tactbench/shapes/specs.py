@@ -7,12 +7,13 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from tactbench.errors import TactbenchError
+from tactbench.shapes.normalize import UP_ROTATIONS
 from tactbench.shapes.procedural import OPEN_PROMPTS, PROMPTS
 
 PROCEDURAL = "procedural"
 # Axis names ``--up-axis`` and the manifests' ``up`` column take: the mesh file's axis that
 # points up (the benchmark's frame has +y up, as ShapeNet).
-UP_AXES = ("y", "z", "x", "-y", "-z", "-x")
+UP_AXES = tuple(UP_ROTATIONS)
 
 
 class ShapeWarning(UserWarning):
