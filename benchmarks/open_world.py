@@ -38,10 +38,15 @@ def _emd(results: Path, method: str, touches: str) -> dict[str, float]:
     return out
 
 
+def _mesh_rows() -> dict[str, dict[str, str]]:
+    """object id -> row of the shipped real-mesh manifest."""
+    with open(open_meshes_manifest(), newline="") as f:
+        return {r["object_id"]: r for r in csv.DictReader(f)}
+
+
 def _sources() -> dict[str, str]:
     """object id -> source (procedural, or the package its mesh comes from)."""
-    with open(open_meshes_manifest(), newline="") as f:
-        real = {r["object_id"]: r["origin"].split()[0] for r in csv.DictReader(f)}
+    real = {oid: r["origin"].split()[0] for oid, r in _mesh_rows().items()}
     return {s.object_id: real.get(s.object_id, "procedural") for s in object_set("open-v1")}
 
 
@@ -63,8 +68,7 @@ def _table(title: str, groups: dict[str, list[str]], emd: dict[str, dict[str, fl
 
 def _side_manifest(out: Path) -> Path:
     """A manifest of the SIDE meshes with their x axis taken as up (ids ``<id>-side``)."""
-    with open(open_meshes_manifest(), newline="") as f:
-        rows = {r["object_id"]: r for r in csv.DictReader(f)}
+    rows = _mesh_rows()
     path = out / "side.csv"
     with open(path, "w", newline="") as f:
         w = csv.writer(f)

@@ -5,9 +5,10 @@
 
 Each listed mesh is read from the wheel (nothing is installed), welded (trimesh ``process``),
 its holes filled; a mesh of several closed bodies is unioned with manifold3d. A mesh that is
-then still open, or still more than one body, is rejected with the reason (``REJECTED`` lists
-the ones tried). Kept meshes are written unscaled in their own axes as binary PLY with
-``manifest.csv`` (id, file, category, prompt, up axis, origin, licence) and the licence texts;
+then still open, or still more than one body, is rejected with the reason (``repair`` raises
+it; ``assets/meshes/README.md`` lists the ones tried and left out). Kept meshes are written
+unscaled in their own axes as binary PLY with ``manifest.csv`` (id, path, category, prompt,
+up axis, origin, licence) and the licence texts;
 the ``open-v1`` set reads them from there (``tactbench.shapes.sets``).
 """
 
@@ -46,15 +47,6 @@ MESHES: dict[str, tuple[str, str, str, str, str]] = {
     "random-054": (PYBULLET, "pybullet_data/random_urdfs/054/054.obj", "object", "an object", "z"),
     "random-057": (PYBULLET, "pybullet_data/random_urdfs/057/057.obj", "object", "an object", "z"),
     "random-098": (PYBULLET, "pybullet_data/random_urdfs/098/098.obj", "object", "an object", "z"),
-}
-# Tried and left out, with the reason (what `repair` reports).
-REJECTED = {
-    "pybullet_data/objects/mug.obj": "one of its 2 bodies stays open after hole filling",
-    "pybullet_data/lego/lego.obj": "9 of its 38 bodies stay open after hole filling",
-    "pybullet_data/teddy2_VHACD_CHs.obj": "15 convex pieces whose union is 4 separate bodies",
-    "pyvista/examples/airplane.ply": "all 8 bodies are open surfaces",
-    "pyvista/examples/ant.ply": "15 bodies whose union is 9 separate bodies",
-    "pybullet_data/random_urdfs/000-008": "their pieces' unions are 2-5 separate bodies",
 }
 FIELDS = ("object_id", "path", "category", "prompt", "up", "origin", "licence")
 

@@ -14,6 +14,7 @@ PROCEDURAL = "procedural"
 # Axis names ``--up-axis`` and the manifests' ``up`` column take: the mesh file's axis that
 # points up (the benchmark's frame has +y up, as ShapeNet).
 UP_AXES = tuple(UP_ROTATIONS)
+_NAMED_PROMPTS = {**PROMPTS, **OPEN_PROMPTS}
 
 
 class ShapeWarning(UserWarning):
@@ -67,8 +68,8 @@ def procedural_spec(category: str, seed: int) -> ObjectSpec:
 
 def prompt_for(category: str) -> str:
     """Text prompt of a category: the benchmark prompt, "a/an <category>" or "an object"."""
-    if category in PROMPTS or category in OPEN_PROMPTS:
-        return {**PROMPTS, **OPEN_PROMPTS}[category]
+    if category in _NAMED_PROMPTS:
+        return _NAMED_PROMPTS[category]
     if not category or category == "unknown":
         return "an object"
     article = "an" if category[0].lower() in "aeiou" else "a"

@@ -135,8 +135,9 @@ def train(
         decoder, codes, log = fit_decoder(data, config, seed, sub)
         plain = Decoder.from_plain_state(config.decoder, decoder.plain_state())
         fit_emd, floor = [], []
-        per_member = min(n_eval if len(members) == 1 else 1, len(seeds))
-        for i in (m * len(seeds) + k for m in range(len(members)) for k in range(per_member)):
+        evaluated = (range(min(n_eval, len(seeds))) if len(members) == 1
+                     else range(0, len(shapes), len(seeds)))  # all: the first of each member
+        for i in evaluated:
             gt = make_shape(*shapes[i])
             fit_emd.append(emd_meshes(decode_mesh(plain, codes[i], 96), gt, 2048, seed=int(i)))
             floor.append(emd_meshes(gt, gt, 2048, seed=int(i)))
