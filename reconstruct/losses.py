@@ -15,7 +15,9 @@ noise (as long as the bands stay thinner than the object's walls and its local f
 * :func:`free_space_loss`: points in the sensor's own volume are outside (``sdf >= margin``);
 * :func:`normal_l1_loss` / :func:`normal_cosine_loss`: unit ``grad(sdf)`` equals ``n``;
 * :func:`eikonal_loss`: ``|grad(sdf)| = 1``;
-* :func:`depth_l1_loss`: a rendered depth equals the observed one (volume rendering).
+* :func:`depth_l1_loss`: a rendered depth equals the observed one (volume rendering);
+* :func:`normal_consistency_loss`: neighbouring faces of a mesh turn little (stage 2), zero
+  only for a flat surface, so it is a smoothness prior, not a property of the true shape.
 """
 
 from __future__ import annotations
@@ -94,6 +96,13 @@ def depth_l1_loss(pred: Tensor, target: Tensor, weight: Tensor | None = None) ->
     if weight is None:
         return _mean(diff)
     return (weight * diff).sum() / weight.sum().clamp(min=1e-12)
+
+
+def normal_consistency_loss(face_normals: Tensor, pairs: Tensor) -> Tensor:
+    """Mean ``1 - cos`` of the angle between the normals (F, 3) of the face pairs (E, 2) that
+    share an edge (:func:`reconstruct.geometry.face_adjacency`)."""
+    n = F.normalize(face_normals, dim=1, eps=1e-20)
+    return _mean(1.0 - (n[pairs[:, 0]] * n[pairs[:, 1]]).sum(1))
 
 
 def linear_ramp(

@@ -11,6 +11,7 @@ from reconstruct.geometry.hash_grid import (
     HashGridConfig,
     get_grid_profile,
 )
+from reconstruct.geometry.marching_tets import TetSurface, marching_tets
 from reconstruct.geometry.sdf_field import (
     SDF_PROFILES,
     SDFField,
@@ -18,7 +19,8 @@ from reconstruct.geometry.sdf_field import (
     SmoothedNormals,
     get_sdf_profile,
 )
-from reconstruct.geometry.surface import sample_triangles, triangle_areas
+from reconstruct.geometry.surface import face_adjacency, sample_triangles, triangle_areas
+from reconstruct.geometry.tet_grid import TetGrid, band_tet_grid
 
 __all__ = [
     "PROFILES",
@@ -29,6 +31,11 @@ __all__ = [
     "SDFFieldConfig",
     "SmoothedNormals",
     "SceneBound",
+    "TetGrid",
+    "TetSurface",
+    "band_tet_grid",
+    "face_adjacency",
+    "marching_tets",
     "bound_from_points",
     "sample_triangles",
     "triangle_areas",

@@ -1,8 +1,10 @@
-"""Area-weighted samples on triangles (numpy, float64)."""
+"""Triangle-mesh helpers: area-weighted samples (numpy, float64) and face adjacency (torch)."""
 
 from __future__ import annotations
 
 import numpy as np
+import torch
+from torch import Tensor
 
 
 def triangle_areas(tri: np.ndarray) -> np.ndarray:
@@ -22,3 +24,13 @@ def sample_triangles(tri: np.ndarray, n: int, rng: np.random.Generator
     a, b = np.where(flip, 1 - a, a), np.where(flip, 1 - b, b)
     t = tri[face]
     return t[:, 0] + a * (t[:, 1] - t[:, 0]) + b * (t[:, 2] - t[:, 0]), face
+
+
+def face_adjacency(faces: Tensor) -> Tensor:
+    """(E, 2) int64 pairs of faces of ``faces`` (F, 3) that share an edge; an edge shared by
+    more than two faces (non-manifold) pairs its first two."""
+    edges = torch.sort(faces[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), dim=1).values
+    keys = edges[:, 0] * (int(faces.max()) + 1 if len(faces) else 1) + edges[:, 1]
+    order = torch.argsort(keys, stable=True)
+    same = keys[order[1:]] == keys[order[:-1]]
+    return torch.stack((order[:-1][same], order[1:][same]), 1) // 3

@@ -22,6 +22,7 @@ from reconstruct.guidance import Guidance, GuidanceConfig, SDSConfig, build_guid
 from reconstruct.methods.base import BaseMethod, MethodConfig, ProgressCallback
 from reconstruct.observations import TactileObservations
 from reconstruct.stage1 import Guided, Stage1Config, run_stage1
+from reconstruct.stage2 import Stage2Config, run_stage2
 from tactbench.errors import TactbenchError
 
 OPTIONS = ("use --guidance sd --sd-model DIR (a local Stable Diffusion folder) "
@@ -43,13 +44,15 @@ class TouchAnythingConfig(MethodConfig):
 
     stage1: the stage-1 fit (:class:`Stage1Config`; docs/methods.md); guidance: every guidance
     setting (:class:`GuidanceConfig`: backend, prompt, when and how strongly SDS acts, the
-    views it sees, the SDS schedule). cpu-fast: 500 tactile steps, then 300 guided steps of 4
-    views at 32x32 (the embedded prior's resolution), SDS capped at 0.3 x the tactile gradient
-    (docs/prior.md), CFG 1.5.
+    views it sees, the SDS schedule); stage2: the DMTet refinement after stage 1
+    (:class:`Stage2Config`; ``stage2.steps=0`` skips it). cpu-fast: 500 tactile steps, then
+    300 guided steps of 4 views at 32x32 (the embedded prior's resolution), SDS capped at
+    0.3 x the tactile gradient (docs/prior.md), CFG 1.5; then stage 2's cpu-fast profile.
     """
 
     stage1: Stage1Config = field(default_factory=_cpu_fast_stage1)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    stage2: Stage2Config = field(default_factory=Stage2Config)
 
     @classmethod
     def profiles(cls) -> dict[str, TouchAnythingConfig]:
@@ -59,12 +62,14 @@ class TouchAnythingConfig(MethodConfig):
             sds=SDSConfig.preset("paper"))
         return {
             "cpu-fast": cls(),
-            "paper": cls(stage1=Stage1Config.profile("paper"), guidance=paper_guidance),
+            "paper": cls(stage1=Stage1Config.profile("paper"), guidance=paper_guidance,
+                         stage2=Stage2Config.profile("paper")),
         }
 
 
 class TouchAnythingMethod(BaseMethod):
-    """TouchAnything stage 1: tactile losses plus SDS guidance on rendered normal maps."""
+    """TouchAnything: stage 1 (tactile losses plus SDS guidance on rendered normal maps), then
+    stage 2 (DMTet refinement of that surface)."""
 
     name = "touchanything"
     config_cls = TouchAnythingConfig
@@ -123,9 +128,11 @@ class TouchAnythingMethod(BaseMethod):
         backend = self.guidance_for(config)  # fails clearly before any optimisation
         g = config.guidance
         prompt = prompt if g.prompt is None else g.prompt
-        mesh, fit = run_stage1(obs, config.stage1, seed, Guided(backend, prompt, g), progress)
-        guided = [h for h in fit.history if "sds_scale" in h]
-        if guided:
-            mesh.metadata["stage1"]["sds_scale_last"] = round(guided[-1]["sds_scale"], 6)
+        guided = Guided(backend, prompt, g)
+        mesh, fit = run_stage1(obs, config.stage1, seed, guided, progress)
+        sds_steps = [h for h in fit.history if "sds_scale" in h]
+        if sds_steps:
+            mesh.metadata["stage1"]["sds_scale_last"] = round(sds_steps[-1]["sds_scale"], 6)
         mesh.metadata["stage1"]["prompt"] = prompt
-        return mesh
+        return run_stage2(obs, fit, mesh, config.stage2, seed, config.stage1.threads,
+                          config.stage1.bound_margin, guided, progress)

@@ -9,6 +9,14 @@ from reconstruct.render.neus import (
     render_rays,
     sphere_trace,
 )
+from reconstruct.render.rasterise import (
+    Hits,
+    closest_points,
+    face_normals,
+    mesh_scene,
+    rasterise,
+    vertex_normals,
+)
 from reconstruct.render.rays import (
     Rays,
     fov_intrinsics,
@@ -28,6 +36,12 @@ from reconstruct.render.views import (
 )
 
 __all__ = [
+    "Hits",
+    "closest_points",
+    "face_normals",
+    "mesh_scene",
+    "rasterise",
+    "vertex_normals",
     "PROFILES",
     "NeuSConfig",
     "Rays",

@@ -28,6 +28,7 @@ def stage1_mesh(fit: Stage1Fit, obs: TactileObservations, meshing: MeshingConfig
             raise ValueError("the fitted SDF has no zero level set inside the scene bound")
         pts, _ = obs.subsample(200_000, seed)
         mesh = add_note(convex_hull(pts), "stage 1 found no surface; fell back to the hull")
+        info["fallback"] = "hull"
     mesh.metadata["stage1"] = info
     return mesh
 

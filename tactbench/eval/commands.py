@@ -54,6 +54,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                         "guidance.sds=cpu-fast, Stable Diffusion's CPU schedule)")
     p.add_argument("--sd-model", default=None, help="touchanything: local Stable Diffusion "
                    "folder (shorthand for --set guidance.sd_model=DIR)")
+    p.add_argument("--stage-meshes", action="store_true",
+                   help="also write each earlier stage's mesh (touchanything: "
+                        "<object>.stage1.ply beside the final <object>.ply)")
     p.add_argument("--no-figure", action="store_true", help="skip the figure")
     p.add_argument("--quiet", action="store_true", help="no per-object progress lines")
     p.set_defaults(func=cmd_eval)
@@ -127,7 +130,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     overrides = _overrides(args.set, args.guidance, args.sd_model, args.profile)
     all_jobs, todo, info = runner.plan(args.data, methods, touches, args.profile, args.seed,
                                        str(out), metric, args.perception, _names(args.objects),
-                                       overrides)
+                                       overrides, args.stage_meshes)
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     for t in info["short_touches"]:
         log(f"note: some objects have fewer than {t} touches stored; they use all they have")

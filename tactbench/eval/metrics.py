@@ -222,3 +222,23 @@ def evaluate_mesh(
     gt_pts = sample_surface(to_normalised(gt_world, centre, scale), config.n_points, gt_seed)
     pred_pts = sample_surface(to_normalised(pred_world, centre, scale), config.n_points, pred_seed)
     return evaluate_points(pred_pts, gt_pts, config.fscore_tau)
+
+
+def touch_surface_error(mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray
+                        ) -> tuple[float, float]:
+    """How well ``mesh`` meets the touched surface: the median distance (the points' unit) from
+    the true contact ``points`` (N, 3) to the mesh, and the median angle (degrees) between their
+    unit outward ``normals`` (N, 3) and the normal of the mesh face closest to each. NaN for
+    no points or an empty mesh."""
+    import open3d as o3d
+
+    if len(points) == 0 or len(mesh.faces) == 0:
+        return float("nan"), float("nan")
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
+                        o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)))
+    near = scene.compute_closest_points(o3d.core.Tensor(np.asarray(points, dtype=np.float32)))
+    dist = np.linalg.norm(near["points"].numpy() - points, axis=1)
+    cos = np.sum(near["primitive_normals"].numpy() * normals, axis=1)
+    angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return float(np.median(dist)), float(np.median(angle))

@@ -54,6 +54,7 @@ class Job:
     out: str = "results"
     overrides: tuple[tuple[str, str], ...] = ()  # --set KEY=VALUE on the method config
     perception_id: str = "oracle"  # registry.perception_fingerprint: kind, weights, version
+    stage_meshes: bool = False  # also write the meshes of a method's earlier stages
 
     @property
     def label(self) -> str:
@@ -92,9 +93,18 @@ def parse_touches(text: str) -> int | None:
 
 def result_paths(out: str | Path, column: str, touches: int | None, object_id: str
                  ) -> tuple[Path, Path]:
-    """(json, ply) paths of one job's result (``column``: see :func:`column_label`)."""
+    """(json, ply) paths of one job's result (``column``: see :func:`column_label`); the
+    mesh of an earlier stage ``s`` goes beside the ply as ``<object_id>.<s>.ply``."""
     d = Path(out) / column / f"t{touches_label(touches)}"
     return d / f"{object_id}.json", d / f"{object_id}.ply"
+
+
+def stage_info(mesh: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A method's per-stage records (``mesh.metadata["stage1"]``, ``["stage2"]``: timings,
+    last losses) and its earlier stages' meshes (``metadata["stage_meshes"]``)."""
+    meta = getattr(mesh, "metadata", None) or {}
+    records = {k: _jsonable(v) for k, v in meta.items() if k in ("stage1", "stage2")}
+    return records, dict(meta.get("stage_meshes", {}))
 
 
 def dataset_fingerprint(attrs: dict[str, Any]) -> str:
@@ -195,10 +205,12 @@ def run_job(job: Job) -> tuple[dict[str, Any], bytes | None]:
     return compute_job((job, read_input(job)))
 
 
-def compute_job(task: tuple[Job, JobInput]) -> tuple[dict[str, Any], bytes | None]:
-    """Reconstruct and score one job; returns the result dict and the mesh as PLY bytes.
+def compute_job(task: tuple[Job, JobInput]) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """Reconstruct and score one job; returns the result dict and the meshes as PLY bytes
+    (key "": the result; with ``job.stage_meshes`` also the earlier stages' by name).
 
-    Writes nothing (the driver stores both with :func:`store_result`). A method that raises,
+    Earlier stages' meshes are scored too (``result["stage_metrics"]``). Writes nothing (the
+    driver stores all with :func:`store_result`). A method that raises,
     or returns something unscorable, gives a result with status "failed" and the reason: it is
     recorded, never dropped.
     """
@@ -229,17 +241,33 @@ def compute_job(task: tuple[Job, JobInput]) -> tuple[dict[str, Any], bytes | Non
         failure = f"method raised {short_reason(exc, 300, with_type=True)}"
         tb = traceback.format_exc(limit=20)
     t2 = time.perf_counter()
+    records, earlier = stage_info(mesh)
+    stage_metrics: dict[str, Any] = {}
     if failure is None:
         metrics = evaluate_mesh(mesh, record.mesh_world(), job.metric)
         failure = metrics.failure
         notes += [str(n) for n in getattr(mesh, "metadata", {}).get("notes", [])]
+        stage_metrics = {name: _metric_values(evaluate_mesh(m, record.mesh_world(), job.metric))
+                         for name, m in earlier.items()}
     ply = _ply_bytes(mesh)
     result = _result_dict(job, data, registry.config_dict(config), failure, tb, metrics,
                           n_faces=len(mesh.faces) if ply else None, notes=notes,
                           last_progress=last_progress[0] if last_progress else None,
                           runtime={"reconstruct": t2 - t1, "metrics": time.perf_counter() - t2,
                                    "total": time.perf_counter() - t0})
-    return result, ply
+    result.update(stages=records, stage_metrics=stage_metrics)
+    meshes = {"": ply} if ply is not None else {}
+    if job.stage_meshes:
+        meshes.update({name: b for name, m in earlier.items() if (b := _ply_bytes(m))})
+    return result, meshes
+
+
+def _metric_values(metrics: Any) -> dict[str, float | None] | None:
+    """The metric numbers of a result (None when it failed)."""
+    if metrics is None or metrics.failure:
+        return None
+    return {name: _finite_or_none(getattr(metrics, name))
+            for name in ("emd", "chamfer_l2", "chamfer_l1", "fscore", "precision", "recall")}
 
 
 def _ply_bytes(mesh: Any) -> bytes | None:
@@ -274,10 +302,7 @@ def _result_dict(job: Job, data: JobInput, cfg_dict: dict[str, Any], failure: st
         "status": "ok" if failure is None else "failed",
         "failure": failure,
         "traceback": tb,
-        "metrics": None if failure else {
-            name: _finite_or_none(getattr(metrics, name))
-            for name in ("emd", "chamfer_l2", "chamfer_l1", "fscore", "precision", "recall")
-        },
+        "metrics": None if failure else _metric_values(metrics),
         "metric_config": job.metric.to_dict(),
         "runtime_s": runtime,
         "mesh": result_paths(job.out, job.label, job.touches, job.object_id)[1].name
@@ -292,13 +317,15 @@ def _result_dict(job: Job, data: JobInput, cfg_dict: dict[str, Any], failure: st
     }
 
 
-def store_result(job: Job, result: dict[str, Any], ply: bytes | None) -> None:
-    """Write the mesh, then the JSON (the commit marker), both atomically (the driver only)."""
+def store_result(job: Job, result: dict[str, Any], meshes: dict[str, bytes]) -> None:
+    """Write the meshes (``""``: the result's, else ``<object_id>.<stage>.ply``), then the
+    JSON (the commit marker), all atomically (the driver only)."""
     jpath, ppath = result_paths(job.out, job.label, job.touches, job.object_id)
     jpath.unlink(missing_ok=True)  # never pair an old JSON with a new mesh,
-    ppath.unlink(missing_ok=True)  # nor leave an old mesh beside a new result
-    if ply is not None:
-        atomic_write(ppath, ply)
+    for old in [ppath, *ppath.parent.glob(f"{job.object_id}.*.ply")]:
+        old.unlink(missing_ok=True)  # nor leave an old mesh beside a new result
+    for stage, ply in meshes.items():
+        atomic_write(ppath.with_suffix(f".{stage}.ply") if stage else ppath, ply)
     atomic_write(jpath, (json.dumps(result, indent=1, sort_keys=True) + "\n").encode())
 
 
@@ -337,9 +364,9 @@ def execute(jobs: list[Job], executor: ExecutorConfig,
 
     def on_result(i: int, value: Any) -> None:
         job = jobs[i]
-        result, ply = (lost_result(job, value.reason), None) if isinstance(value, TaskLost) \
-            else value
-        store_result(job, result, ply)
+        result, meshes = (lost_result(job, value.reason), {}) \
+            if isinstance(value, TaskLost) else value
+        store_result(job, result, meshes)
         results.append(result)
         if on_done is not None:
             on_done(job, result)
@@ -353,8 +380,8 @@ def execute(jobs: list[Job], executor: ExecutorConfig,
 
 def plan(data: str, methods: list[str], touches: list[int | None], profile: str, seed: int,
          out: str, metric: MetricConfig, perception: str = "oracle",
-         objects: list[str] | None = None, overrides: tuple[tuple[str, str], ...] = ()
-         ) -> tuple[list[Job], list[Job], dict[str, Any]]:
+         objects: list[str] | None = None, overrides: tuple[tuple[str, str], ...] = (),
+         stage_meshes: bool = False) -> tuple[list[Job], list[Job], dict[str, Any]]:
     """All jobs of a run and those still to do; also returns dataset info for the caller.
 
     Checks everything a user can get wrong (file, methods, profile, object ids) up front.
@@ -397,7 +424,7 @@ def plan(data: str, methods: list[str], touches: list[int | None], profile: str,
         for name in methods:
             for oid in ids:
                 job = Job(path, oid, name, profile, t, seed, perception, metric, str(out),
-                          own[name], perception_id)
+                          own[name], perception_id, stage_meshes)
                 all_jobs.append(job)
                 if not is_done(job, job_key(job, cfgs[name], fingerprint, digests[oid])):
                     todo.append(job)

@@ -63,3 +63,18 @@ class SpyMethod(BaseMethod):
         if progress is not None:
             progress(0.5, "half way")
         return add_note(convex_hull(obs.points), f"saw {self.seen} prompt={prompt!r}")
+
+
+class TwoStageMethod(BaseMethod):
+    """The hull, with a shrunken hull as its "stage 1" (records and mesh in the metadata)."""
+
+    name = "two-stage"
+    config_cls = FakeConfig
+
+    def reconstruct(self, obs, prompt, seed, config, progress=None):
+        mesh = convex_hull(obs.points)
+        first = mesh.copy()
+        first.vertices = 0.5 * (first.vertices - first.centroid) + first.centroid
+        mesh.metadata.update(stage1={"seconds_fit": 1.5}, stage2={"seconds": 0.5},
+                             stage_meshes={"stage1": first})
+        return mesh

@@ -31,7 +31,8 @@ def fakes(monkeypatch):
     def installed():
         eps = dict(real())
         for name, cls in (("empty", "EmptyMethod"), ("boom", "BoomMethod"),
-                          ("interrupt", "InterruptMethod"), ("spy", "SpyMethod")):
+                          ("interrupt", "InterruptMethod"), ("spy", "SpyMethod"),
+                          ("two-stage", "TwoStageMethod")):
             eps[name] = EntryPoint(name, f"eval_fake_methods:{cls}", registry.GROUP)
         return eps
 
@@ -111,6 +112,24 @@ def test_failures_are_recorded_and_counted(tiny_dataset: Path, tmp_path: Path, f
     b = load(out, "boom", "sphere_000")
     assert b["failure"] == "method raised RuntimeError: cannot handle a sphere"
     assert "Traceback" in b["traceback"] and b["metrics"] is None
+
+
+def test_earlier_stages_are_scored_and_written_on_request(tiny_dataset, tmp_path, fakes):
+    out = tmp_path / "res"
+    assert evaluate(tiny_dataset, out, "--method", "two-stage", *FAST) == 0
+    res = load(out, "two-stage", "box_000")
+    assert res["stages"] == {"stage1": {"seconds_fit": 1.5}, "stage2": {"seconds": 0.5}}
+    first = res["stage_metrics"]["stage1"]
+    assert first["emd"] > res["metrics"]["emd"]  # the shrunken hull is worse
+    folder = out / "two-stage" / "t8"
+    assert not list(folder.glob("*.stage1.ply"))  # not written unless asked
+    assert evaluate(tiny_dataset, tmp_path / "res2", "--method", "two-stage", "--stage-meshes",
+                    *FAST) == 0
+    mesh = trimesh.load(tmp_path / "res2" / "two-stage" / "t8" / "box_000.stage1.ply")
+    final = trimesh.load(tmp_path / "res2" / "two-stage" / "t8" / "box_000.ply")
+    assert mesh.area == pytest.approx(0.25 * final.area, rel=1e-6)
+    hull = load(out, "two-stage", "sphere_000")
+    assert hull["stage_metrics"]["stage1"]["emd"] > 0
 
 
 def test_an_interrupted_run_loses_only_the_object_in_progress(tiny_dataset, tmp_path, fakes,

@@ -94,3 +94,30 @@ def test_the_harness_reports_a_method_that_cannot_run_once(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and err.count("error:") == 1 and "--method tactile-only" in err
     assert "Traceback" not in err and not (tmp_path / "res" / "hull").exists()  # no job ran
+
+
+def test_touchanything_runs_stage_2_after_stage_1(obs):
+    from reconstruct.stage2 import Stage2Config
+    from tactbench.eval.metrics import touch_surface_error
+
+    fast = Stage1Config.profile("cpu-fast")
+    short = dataclasses.replace(
+        fast, init=dataclasses.replace(fast.init, steps=50),
+        optimiser=dataclasses.replace(fast.optimiser, steps=80),
+        meshing=dataclasses.replace(fast.meshing, resolution=48))
+    stage2 = Stage2Config(steps=12, resolution=48, contact_rays=1024, free_rays=256, views=2,
+                          view_size=32)
+    guidance = dataclasses.replace(GuidanceConfig(), start=60)
+    cfg = TouchAnythingConfig(stage1=short, guidance=guidance, stage2=stage2)
+    mesh = TouchAnythingMethod().reconstruct(obs, "a ball", 0, cfg)
+    first = mesh.metadata["stage_meshes"]["stage1"]
+    assert mesh.metadata["stage2"]["steps"] == 12 and mesh.metadata["stage2"]["seconds"] > 0
+    assert "sds_scale" in mesh.metadata["stage2"]["last"]  # the guidance acted in stage 2
+    assert mesh.metadata["stage1"]["prompt"] == "a ball"
+    d1, _ = touch_surface_error(first, obs.points, obs.point_normals)
+    d2, _ = touch_surface_error(mesh, obs.points, obs.point_normals)
+    assert d2 < d1  # stage 2 meets the touches more closely
+    only1 = TouchAnythingMethod().reconstruct(
+        obs, "a ball", 0, dataclasses.replace(cfg, stage2=Stage2Config(steps=0)))
+    assert "stage2" not in only1.metadata
+    assert np.array_equal(only1.vertices, first.vertices)

@@ -1,0 +1,34 @@
+"""Stage 2's guided views: orbit cameras of the current mesh, rasterised as normal maps in the
+stage-1 encoding (:func:`reconstruct.render.encode_normal_map`) for the guidance. A pixel is
+surface where its ray hits the mesh (opacity 1, no antialiasing), else background."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from reconstruct.geometry import SceneBound
+from reconstruct.render import (
+    encode_normal_map,
+    object_fov,
+    orbit_cameras,
+    pinhole_rays,
+    rasterise,
+)
+
+_GL = torch.tensor([1.0, -1.0, -1.0], dtype=torch.float64)  # OpenCV -> OpenGL camera axes
+
+
+def mesh_normal_maps(verts: Tensor, faces: Tensor, bound: SceneBound, margin: float,
+                     count: int, size: int, generator: torch.Generator) -> Tensor:
+    """(count, 3, size, size) normal maps in [0, 1] of the mesh ``verts`` (V, 3) metres /
+    ``faces`` from ``count`` orbit cameras drawn from ``generator`` (as stage 1 draws them;
+    ``margin``: the bound's margin around the contact points, which sets the field of view)."""
+    cams, k = orbit_cameras(bound, count, generator, size=size, fov_deg=object_fov(margin))
+    rays = pinhole_rays(k, cams, size, size)
+    hits = rasterise(verts, faces, rays.origins.double(), rays.directions.double())
+    rot = cams[:, :3, :3].double()
+    normal = hits.normal.reshape(count, size * size, 3)
+    n_cam = torch.einsum("bji,bmj->bmi", rot, normal) * _GL  # R^T n, then OpenGL axes
+    opacity = hits.hit.reshape(count, size, size).to(n_cam.dtype)
+    return encode_normal_map(n_cam.reshape(count, size, size, 3), opacity).float()
