@@ -141,6 +141,11 @@ def test_the_nested_method_configs_take_typed_dotted_keys():
         ("guidance.sds.guidance_scale", "3"), ("guidance.prompt", "an airplane")))
     assert ta.stage1.optimiser.steps == 30 and ta.guidance.views.touch_mask == (0.005, 0.015)
     assert ta.guidance.sds.guidance_scale == 3.0 and ta.guidance.prompt == "an airplane"
+    ta = apply_overrides(TouchAnythingConfig(), (("stage2.steps", "0"),
+                                                 ("stage2.weights.consistency", "50")))
+    assert ta.stage2.steps == 0 and ta.stage2.weights.consistency == 50.0
+    with pytest.raises(TactbenchError, match="bad stage-2 settings"):
+        apply_overrides(TouchAnythingConfig(), (("stage2.deform", "0.6"),))
     with pytest.raises(TactbenchError, match="valid keys near it: stage1.optimiser.steps"):
         apply_overrides(TactileOnlyConfig(), (("stage1.optimiser.step", "3"),))
     with pytest.raises(TactbenchError, match="stage1.sampler.rays=many: expected a whole number"):
