@@ -38,7 +38,7 @@ def object_rows(data: Path, folder: Path, touches: int) -> list[dict]:
         for path in sorted(folder.glob("*.json")):
             r = json.loads(path.read_text())
             first = path.with_suffix(".stage1.ply")
-            if r["status"] != "ok" or not first.exists():
+            if r["status"] != "ok" or not first.exists() or r["object_id"] not in ds:
                 continue
             rec = ds.read(r["object_id"], touches)
             obs = TactileObservations.from_touches(rec.touches, ds.sensor)  # the true contact
