@@ -45,12 +45,10 @@ TRIANGLE_TABLE, TRIANGLE_COUNT = _triangle_table()
 
 
 class TetSurface(NamedTuple):
-    """verts (N, 3) differentiable surface vertices; faces (F, 3) int64, outward winding;
-    edges (N, 2) int64 the tet-grid vertices of the edge each surface vertex lies on."""
+    """verts (N, 3) differentiable surface vertices; faces (F, 3) int64, outward winding."""
 
     verts: Tensor
     faces: Tensor
-    edges: Tensor
 
 
 def marching_tets(positions: Tensor, sdf: Tensor, tets: Tensor) -> TetSurface:
@@ -60,10 +58,8 @@ def marching_tets(positions: Tensor, sdf: Tensor, tets: Tensor) -> TetSurface:
     code = (inside[tets].long() << torch.arange(4)).sum(1)
     crossing = TRIANGLE_COUNT[code] > 0
     tets, code = tets[crossing], code[crossing]
-    empty = TetSurface(positions.new_zeros((0, 3)), torch.zeros((0, 3), dtype=torch.long),
-                       torch.zeros((0, 2), dtype=torch.long))
     if len(tets) == 0:
-        return empty
+        return TetSurface(positions.new_zeros((0, 3)), torch.zeros((0, 3), dtype=torch.long))
     local = torch.tensor(TET_EDGES)
     pairs = tets[:, local]  # (T, 6, 2)
     pairs = torch.sort(pairs, dim=-1).values
@@ -82,7 +78,7 @@ def marching_tets(positions: Tensor, sdf: Tensor, tets: Tensor) -> TetSurface:
     local_edges = tri[keep]  # (F, 3)
     faces = vert_of_edge[edge_id.reshape(-1, 6)[tet_of_tri[:, None], local_edges]]
     faces = _outward(faces, verts.detach(), positions.detach(), tets[tet_of_tri], inside)
-    return TetSurface(verts, faces, torch.stack((a, b), -1))
+    return TetSurface(verts, faces)
 
 
 def _outward(faces: Tensor, verts: Tensor, positions: Tensor, face_tets: Tensor,

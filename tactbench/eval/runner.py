@@ -200,7 +200,7 @@ def read_input(job: Job) -> JobInput:
                         ds.stored_digest(job.object_id), stored)
 
 
-def run_job(job: Job) -> tuple[dict[str, Any], bytes | None]:
+def run_job(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
     """Read, reconstruct and score one job (a local task); see :func:`compute_job`."""
     return compute_job((job, read_input(job)))
 
