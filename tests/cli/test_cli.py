@@ -92,3 +92,14 @@ def test_generate_info_show(capsys, tmp_path):
     image = mpimg.imread(png)
     assert image.shape[0] > 300 and image.shape[1] > 800
     assert image[..., :3].std() > 0.05  # not a blank canvas
+
+
+def test_a_reader_that_stops_early_gets_no_traceback(capsys, monkeypatch, tmp_path):
+    import tactbench.cli as cli
+
+    def closed(args):
+        raise BrokenPipeError(32, "Broken pipe")  # what `tactbench info FILE | head` meets
+
+    monkeypatch.setattr(cli, "_cmd_info", closed)
+    assert main(["info", str(tmp_path / "any.h5")]) == 1
+    assert "Traceback" not in capsys.readouterr().err
