@@ -11,7 +11,7 @@ from reconstruct.stage1.mesh import last_values
 from reconstruct.stage1.optimise import Stage1Fit
 from reconstruct.stage1.sds_step import Guided
 from reconstruct.stage2.config import Stage2Config
-from reconstruct.stage2.refine import refine
+from reconstruct.stage2.optimise import refine
 from reconstruct.threads import torch_threads
 
 

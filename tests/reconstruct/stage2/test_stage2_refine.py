@@ -12,7 +12,7 @@ from conftest import CENTRE, R
 
 from reconstruct.geometry import bound_from_points
 from reconstruct.stage2 import DMTet, Stage2Config, Stage2Weights, refine
-from reconstruct.stage2.refine import make_optimiser, tactile_total, take_step
+from reconstruct.stage2.optimise import make_optimiser, tactile_total, take_step
 from reconstruct.stage2.tactile_loss import stage2_terms
 from reconstruct.stage2.touch_rays import TouchRays
 from tactbench.errors import TactbenchError
