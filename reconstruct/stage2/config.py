@@ -21,7 +21,10 @@ class Stage2Weights:
     interpolated against the observed unit normal there; surface: distance of the observed
     contact points to the mesh (what a pixel that misses the mesh still pulls on); free: how far
     the mesh reaches into a sensor's empty volume on pixels without contact; consistency: the
-    normal-consistency smoothness of neighbouring faces; sds: the guidance loss.
+    normal-consistency smoothness of neighbouring faces; sds: the guidance loss; anchor: the
+    mean of ``w |sdf - sdf_stage1|`` over the grid vertices, ``w`` rising from 0 within
+    ``Stage2Config.anchor_range[0]`` of a contact point to 1 beyond ``[1]`` (keeps untouched,
+    thin parts from eroding under the smoothness term; 0: off).
     """
 
     depth: float = 25.0
@@ -30,10 +33,11 @@ class Stage2Weights:
     free: float = 25.0
     consistency: float = 300.0
     sds: float = 1.0
+    anchor: float = 0.0
 
     def __post_init__(self) -> None:
         if min(self.depth, self.normal, self.surface, self.free, self.consistency,
-               self.sds) < 0:
+               self.sds, self.anchor) < 0:
             raise TactbenchError("bad stage-2 loss settings: need weights >= 0")
 
 
@@ -49,7 +53,8 @@ class Stage2Config:
     (the paper's 32); contact_rays, free_rays: sampled sensor pixels with and without contact
     a step; free_clearance: metres before the undeformed gel plane that a pixel without
     contact keeps empty; ray_start: metres behind the gel where the touch rays start (nearer
-    lies inside the sensor's body); views, view_size: guided orbit views a step and their side
+    lies inside the sensor's body); anchor_range: (near, far) metres of the anchor term's
+    weight (:class:`Stage2Weights`); views, view_size: guided orbit views a step and their side
     in pixels (the guidance area-averages them to its own resolution: 64 is the embedded
     prior's 32 supersampled 2x2, like its training renders; 0 views: no guidance); grad_ratio:
     cap on the SDS gradient norm against the tactile one (0: none); weights:
@@ -68,6 +73,7 @@ class Stage2Config:
     free_rays: int = 2048
     free_clearance: float = 1.5e-3
     ray_start: float = 1e-2
+    anchor_range: tuple[float, float] = (5e-3, 1.5e-2)
     views: int = 0
     view_size: int = 64
     grad_ratio: float = 0.3
@@ -79,12 +85,14 @@ class Stage2Config:
               and 0 <= self.deform < 0.5 and min(self.lr_sdf, self.lr_deform) >= 0
               and self.touches >= 1 and self.contact_rays >= 1 and self.free_rays >= 0
               and min(self.free_clearance, self.ray_start) >= 0 and self.views >= 0
+              and 0 <= self.anchor_range[0] <= self.anchor_range[1]
               and self.view_size >= 8 and self.grad_ratio >= 0 and self.log_every >= 1)
         if not ok:
             raise TactbenchError(
                 "bad stage-2 settings: need steps >= 0, resolution >= 8, band >= 0.5, "
                 "0 <= deform < 0.5, learning rates >= 0, touches >= 1, contact_rays >= 1, "
-                "free_rays >= 0, views >= 0, view_size >= 8, grad_ratio >= 0")
+                "free_rays >= 0, views >= 0, view_size >= 8, grad_ratio >= 0, "
+                "0 <= anchor_range near <= far")
 
     @classmethod
     def profiles(cls) -> dict[str, Stage2Config]:

@@ -9,7 +9,8 @@
    cells, through tanh) per grid vertex;
 3. each step extracts the surface by differentiable marching tetrahedra, rasterises it
    through the touches' virtual cameras (:mod:`reconstruct.render.rasterise`), takes the
-   weighted stage-2 terms (:mod:`reconstruct.stage2.tactile_loss`) and, with guidance, the SDS
+   weighted stage-2 terms (:mod:`reconstruct.stage2.tactile_loss`; with ``weights.anchor > 0``
+   also the anchor of the SDF values away from the touches to stage 1's) and, with guidance, the SDS
    loss of rasterised orbit normal maps, its gradient capped against the tactile one as in
    stage 1; then one Adam step.
 
@@ -23,14 +24,17 @@ import time
 from functools import partial
 from typing import Any
 
+import numpy as np
 import torch
 import trimesh
+from scipy.spatial import cKDTree
 from torch import Tensor
 
 from reconstruct.geometry import SceneBound, band_tet_grid, marching_tets, sample_grid
 from reconstruct.geometry.extract import keep_components
 from reconstruct.methods.base import ProgressCallback
 from reconstruct.observations import TactileObservations
+from reconstruct.stage1.near_touches import touch_weight
 from reconstruct.stage1.sds_step import Guided, capped_scale, copy_grads, grad_norm
 from reconstruct.stage2.config import Stage2Config
 from reconstruct.stage2.guided_views import mesh_normal_maps
@@ -42,7 +46,9 @@ from tactbench.errors import TactbenchError
 class DMTet(torch.nn.Module):
     """Per-vertex SDF values (bound radii) and bounded offsets of a tetrahedral grid."""
 
-    def __init__(self, sdf_fn: Any, bound: SceneBound, config: Stage2Config) -> None:
+    def __init__(self, sdf_fn: Any, bound: SceneBound, config: Stage2Config,
+                 points: np.ndarray | None = None) -> None:
+        """``points``: (N, 3) contact points, metres (for the anchor term; None: no anchor)."""
         super().__init__()
         r = float(bound.radius)
         values = sample_grid(sdf_fn, bound, config.resolution + 1) - config.level * r
@@ -53,6 +59,15 @@ class DMTet(torch.nn.Module):
         flat = torch.as_tensor(values.reshape(-1)[grid.grid_index], dtype=torch.float64)
         self.sdf = torch.nn.Parameter(flat / r)
         self.offset = torch.nn.Parameter(torch.zeros_like(self.rest))
+        self.anchor = None
+        if points is not None and config.weights.anchor > 0:
+            w = touch_weight(cKDTree(points), grid.vertices, *config.anchor_range)
+            self.anchor = (flat / r, torch.as_tensor(w))
+
+    def anchor_loss(self) -> Tensor:
+        """Mean over grid vertices of ``w |sdf - sdf_stage1|`` (w: 0 at the touches, 1 far)."""
+        start, w = self.anchor
+        return (w * (self.sdf - start).abs()).mean()
 
     def positions(self) -> Tensor:
         """(V, 3) deformed vertex positions, metres."""
@@ -68,7 +83,7 @@ def tactile_total(terms: dict[str, Tensor], config: Stage2Config) -> Tensor:
     """The weighted sum of the stage-2 terms (:class:`Stage2Weights`)."""
     w = config.weights
     weights = {"depth": w.depth, "normal": w.normal, "surface": w.surface, "free": w.free,
-               "consistency": w.consistency}
+               "consistency": w.consistency, "anchor": w.anchor}
     return sum(weights[k] * v for k, v in terms.items())
 
 
@@ -87,6 +102,8 @@ def take_step(model: DMTet, opt: torch.optim.Optimizer, batch: tuple[RayBatch, R
         raise TactbenchError("stage 2 lost the surface (every SDF value has one sign); "
                              "lower stage2.lr_sdf or run with --set stage2.steps=0")
     terms, log = stage2_terms(verts, faces, *batch, radius)
+    if model.anchor is not None:
+        terms["anchor"] = model.anchor_loss()
     total = tactile_total(terms, config)
     opt.zero_grad(set_to_none=True)
     total.backward(retain_graph=sds is not None)  # SDS renders the same surface
@@ -126,7 +143,7 @@ def refine(obs: TactileObservations, sdf_fn: Any, bound: SceneBound, config: Sta
     margin around the contact points (the guided views' field of view)."""
     t0 = time.perf_counter()
     g = torch.Generator().manual_seed(int(seed))
-    model = DMTet(sdf_fn, bound, config)
+    model = DMTet(sdf_fn, bound, config, obs.points)
     rays = TouchRays.from_observations(obs, config.free_clearance, config.ray_start)
     opt = make_optimiser(model, config)
     use_sds = guided is not None and guided.takes_steps() and config.views > 0

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 from analytic_touches import SENSOR, sphere_touches
+from stage2_scene import CENTRE, R
 
 from reconstruct.observations import TactileObservations
-
-R, CENTRE = 0.05, np.array([0.02, 0.1, -0.03])
 
 
 @pytest.fixture(scope="module")

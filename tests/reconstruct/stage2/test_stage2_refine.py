@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from conftest import CENTRE, R
+from stage2_scene import CENTRE, R
 
 from reconstruct.geometry import bound_from_points
 from reconstruct.stage2 import DMTet, Stage2Config, Stage2Weights, refine
@@ -90,3 +90,24 @@ def test_profiles():
             paper.weights.consistency, paper.lr_sdf) == (256, -0.03, 25.0, 5.0, 100.0, 1e-2)
     with pytest.raises(TactbenchError, match="cpu-fast"):
         Stage2Config.profile("nope")
+
+
+def test_the_anchor_holds_untouched_values_and_frees_the_touched(obs):
+    bound = bound_from_points(obs.points, 1.5)
+    anchored = dataclasses.replace(CONFIG, weights=Stage2Weights(anchor=1000.0))
+    model = DMTet(sphere_sdf(1.03 * R), bound, anchored, obs.points)
+    start, w = model.anchor
+    assert float(model.anchor_loss().detach()) == 0.0 and 0 < float(w.mean()) < 1
+    free = DMTet(sphere_sdf(1.03 * R), bound, CONFIG, obs.points)
+    assert free.anchor is None  # weight 0: off
+    rays = TouchRays.from_observations(obs, CONFIG.free_clearance, CONFIG.ray_start)
+    drift = []
+    for m, cfg in ((model, anchored), (free, CONFIG)):
+        opt, g = make_optimiser(m, cfg), torch.Generator().manual_seed(0)
+        for _ in range(15):
+            take_step(m, opt, rays.sample(1024, 512, 32, g), cfg, float(bound.radius))
+        drift.append(float((m.sdf.detach() - start)[w == 1].abs().mean()))
+    assert drift[0] < 0.5 * drift[1]  # untouched values held near stage 1's
+    mesh, _ = refine(obs, sphere_sdf(1.03 * R), bound, anchored, seed=0)
+    dist, _ = touch_surface_error(mesh, obs.points, obs.point_normals)
+    assert dist < 0.1 * 0.03 * R  # still free at the touches
