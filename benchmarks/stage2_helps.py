@@ -73,6 +73,13 @@ def report(rows: list[dict]) -> None:
           f"{sum(r['angle'][1] < r['angle'][0] for r in rows)}")
 
 
+def stage_panels(gt: trimesh.Trimesh, meshes: list[tuple[str, trimesh.Trimesh]]) -> list[Panel]:
+    """Figure panels of the ground truth and each (title, world mesh), in its normalised frame."""
+    centre, scale = normalisation(gt)
+    return [Panel("ground truth", to_normalised(gt, centre, scale), is_gt=True),
+            *(Panel(title, to_normalised(m, centre, scale)) for title, m in meshes)]
+
+
 def write_figure(data: Path, folder: Path, png: Path) -> None:
     """Ground truth, stage 1 and stage 2 of the first evaluated object of each category."""
     rows = []
@@ -82,13 +89,9 @@ def write_figure(data: Path, folder: Path, png: Path) -> None:
             if not done:
                 continue
             oid = done[0].name.split(".")[0]
-            gt = ds.read(oid, 0).mesh_world()
-            centre, scale = normalisation(gt)
-            panels = [Panel("ground truth", to_normalised(gt, centre, scale), is_gt=True)]
-            for title, path in (("stage 1", done[0]), ("stage 2", folder / f"{oid}.ply")):
-                mesh = to_normalised(trimesh.load(path, process=False), centre, scale)
-                panels.append(Panel(title, mesh))
-            rows.append((oid, panels))
+            meshes = [(title, trimesh.load(path, process=False))
+                      for title, path in (("stage 1", done[0]), ("stage 2", folder / f"{oid}.ply"))]
+            rows.append((oid, stage_panels(ds.read(oid, 0).mesh_world(), meshes)))
     print(f"figure: {figure(rows, png)}")
 
 

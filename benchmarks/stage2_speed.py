@@ -22,20 +22,16 @@ import os
 import sys
 from pathlib import Path
 
+from stage2_helps import stage_panels
+
 from reconstruct.methods.touchanything import TouchAnythingConfig, TouchAnythingMethod
 from reconstruct.observations import TactileObservations
 from reconstruct.stage1 import Guided, Stage1Config, run_stage1
 from reconstruct.stage2 import Stage2Config, run_stage2
 from reconstruct.threads import TORCH_THREADS_ENV
 from tactbench.dataset import open_dataset
-from tactbench.eval.figures import Panel, figure
-from tactbench.eval.metrics import (
-    MetricConfig,
-    evaluate_mesh,
-    normalisation,
-    to_normalised,
-    touch_surface_error,
-)
+from tactbench.eval.figures import figure
+from tactbench.eval.metrics import MetricConfig, evaluate_mesh, touch_surface_error
 from tactbench.seeding import object_seed
 
 
@@ -84,10 +80,8 @@ def main() -> int:
             print(f"| {oid} | {info['seconds_init']:.1f} | {per_step:.0f} | {info['seconds']:.1f}"
                   f" | {emd[0]:.4f} | {emd[1]:.4f} | {1e6 * err[0][0]:.1f} -> "
                   f"{1e6 * err[1][0]:.1f} | {err[0][1]:.2f} -> {err[1][1]:.2f} |", flush=True)
-            c, s = normalisation(gt)
-            rows.append((oid, [Panel("ground truth", to_normalised(gt, c, s), is_gt=True),
-                               Panel(f"stage 1 {emd[0]:.4f}", to_normalised(first, c, s)),
-                               Panel(f"stage 2 {emd[1]:.4f}", to_normalised(final, c, s))]))
+            rows.append((oid, stage_panels(gt, [(f"stage 1 {emd[0]:.4f}", first),
+                                                (f"stage 2 {emd[1]:.4f}", final)])))
     png = figure(rows, Path(args.out) / f"stage2_{args.stage1}.png")
     print(f"figure: {png}; load average {os.getloadavg()[0]:.2f}")
     return 0

@@ -19,7 +19,12 @@ from reconstruct.geometry.sdf_field import (
     SmoothedNormals,
     get_sdf_profile,
 )
-from reconstruct.geometry.surface import face_adjacency, sample_triangles, triangle_areas
+from reconstruct.geometry.surface import (
+    face_adjacency,
+    face_normals,
+    sample_triangles,
+    triangle_areas,
+)
 from reconstruct.geometry.tet_grid import TetGrid, band_tet_grid
 
 __all__ = [
@@ -35,6 +40,7 @@ __all__ = [
     "TetSurface",
     "band_tet_grid",
     "face_adjacency",
+    "face_normals",
     "marching_tets",
     "bound_from_points",
     "sample_triangles",

@@ -16,7 +16,10 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
+from reconstruct.geometry.surface import face_normals
+
 TET_EDGES = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+_TET_EDGES = torch.tensor(TET_EDGES)  # (6, 2)
 _EDGE_OF = {frozenset(e): i for i, e in enumerate(TET_EDGES)}
 
 
@@ -60,8 +63,7 @@ def marching_tets(positions: Tensor, sdf: Tensor, tets: Tensor) -> TetSurface:
     tets, code = tets[crossing], code[crossing]
     if len(tets) == 0:
         return TetSurface(positions.new_zeros((0, 3)), torch.zeros((0, 3), dtype=torch.long))
-    local = torch.tensor(TET_EDGES)
-    pairs = tets[:, local]  # (T, 6, 2)
+    pairs = tets[:, _TET_EDGES]  # (T, 6, 2)
     pairs = torch.sort(pairs, dim=-1).values
     n = positions.shape[0]
     keys = pairs[..., 0] * n + pairs[..., 1]  # (T, 6)
@@ -85,8 +87,7 @@ def _outward(faces: Tensor, verts: Tensor, positions: Tensor, face_tets: Tensor,
              inside: Tensor) -> Tensor:
     """``faces`` with each flipped whose normal points from its tet's outside vertices towards
     its inside ones."""
-    tri = verts[faces]
-    normal = torch.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], dim=1)
+    normal = face_normals(verts, faces)
     corner = positions[face_tets]  # (F, 4, 3)
     w_in = inside[face_tets].to(corner.dtype)[..., None]
     c_in = (corner * w_in).sum(1) / w_in.sum(1)

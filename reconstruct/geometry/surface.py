@@ -1,4 +1,5 @@
-"""Triangle-mesh helpers: area-weighted samples (numpy, float64) and face adjacency (torch)."""
+"""Triangle-mesh helpers: area-weighted samples (numpy, float64), face normals and face
+adjacency (torch)."""
 
 from __future__ import annotations
 
@@ -24,6 +25,13 @@ def sample_triangles(tri: np.ndarray, n: int, rng: np.random.Generator
     a, b = np.where(flip, 1 - a, a), np.where(flip, 1 - b, b)
     t = tri[face]
     return t[:, 0] + a * (t[:, 1] - t[:, 0]) + b * (t[:, 2] - t[:, 0]), face
+
+
+def face_normals(verts: Tensor, faces: Tensor) -> Tensor:
+    """(F, 3) face normals (not normalised: length twice the area) of ``faces`` (F, 3) over
+    ``verts`` (V, 3), pointing out of counter-clockwise faces."""
+    tri = verts[faces]
+    return torch.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], dim=1)
 
 
 def face_adjacency(faces: Tensor) -> Tensor:

@@ -12,7 +12,6 @@ from reconstruct.render.neus import (
 from reconstruct.render.rasterise import (
     Hits,
     closest_points,
-    face_normals,
     mesh_scene,
     rasterise,
     vertex_normals,
@@ -29,6 +28,7 @@ from reconstruct.render.rays import (
     ray_sphere_interval,
 )
 from reconstruct.render.views import (
+    camera_normals,
     encode_normal_map,
     render_depth_map,
     render_normal_maps,
@@ -37,8 +37,8 @@ from reconstruct.render.views import (
 
 __all__ = [
     "Hits",
+    "camera_normals",
     "closest_points",
-    "face_normals",
     "mesh_scene",
     "rasterise",
     "vertex_normals",

@@ -22,6 +22,8 @@ import torch
 import torch.nn.functional as F  # noqa: N812 - the usual alias
 from torch import Tensor
 
+from reconstruct.geometry.surface import face_normals
+
 
 class Hits(NamedTuple):
     """Per ray: hit (N,) bool; t (N,) distance along the unit ray (0 where missed); normal
@@ -31,12 +33,6 @@ class Hits(NamedTuple):
     t: Tensor
     normal: Tensor
     face: Tensor
-
-
-def face_normals(verts: Tensor, faces: Tensor) -> Tensor:
-    """(F, 3) face normals (not normalised: length twice the area) of outward-wound faces."""
-    tri = verts[faces]
-    return torch.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], dim=1)
 
 
 def vertex_normals(verts: Tensor, faces: Tensor) -> Tensor:

@@ -24,6 +24,13 @@ from tactbench.errors import TactbenchError
 _GL = torch.tensor([1.0, -1.0, -1.0])  # OpenCV camera axes -> OpenGL camera axes
 
 
+def camera_normals(rotation: Tensor, normal: Tensor) -> Tensor:
+    """World normals (B, M, 3) in the OpenGL axes of cameras with world rotations ``rotation``
+    (B, 3, 3) (OpenCV camera-to-world): ``R^T n``, then y and z flipped."""
+    # (R^T n)_i = sum_j R_ji n_j
+    return torch.einsum("bji,bmj->bmi", rotation, normal) * _GL.to(normal.dtype)
+
+
 def render_pinhole(
     field: SDFLike,
     cam_to_world: Any,
@@ -49,8 +56,7 @@ def render_pinhole(
     rays = ray_sphere_interval(rays, bound.centre, float(bound.radius))
     out = render_rays(field, rays, inv_s, config, float(bound.radius), generator=generator)
     normal = out["normal"].reshape(b, rows * cols, 3)
-    # (R^T n)_i = sum_j R_ji n_j
-    n_cam = torch.einsum("bji,bmj->bmi", pose[:, :3, :3], normal) * _GL
+    n_cam = camera_normals(pose[:, :3, :3], normal)
     return {
         "depth": out["depth"].reshape(b, rows, cols),
         "z_depth": out["z_depth"].reshape(b, rows, cols),

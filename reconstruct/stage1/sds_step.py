@@ -12,8 +12,9 @@ tactile gradient alone.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from scipy.spatial import cKDTree
@@ -57,6 +58,32 @@ def capped_scale(n_tactile: float, n_sds: float, ratio: float) -> float:
     return 1.0
 
 
+class SplitGradients(NamedTuple):
+    """The tactile and guidance gradients of one step (per parameter), their norms and the
+    :func:`capped_scale` factor on the guidance one."""
+
+    tactile: list[Tensor]
+    guidance: list[Tensor]
+    n_tactile: float
+    n_guidance: float
+    scale: float
+
+
+def guidance_gradient(params: list[Tensor], backward: Callable[[], Any], ratio: float
+                      ) -> tuple[SplitGradients, Any]:
+    """Separate the guidance gradient from the tactile one already in the ``params``' ``.grad``:
+    copy the tactile gradients, clear them, call ``backward`` (render, guidance loss,
+    ``.backward()``), copy the guidance gradients. Returns them (:class:`SplitGradients`, cap
+    ``ratio``) and what ``backward`` returned; ``.grad`` is left holding the guidance one."""
+    g_tac = copy_grads(params)
+    for p in params:
+        p.grad = None
+    out = backward()
+    g_sds = copy_grads(params)
+    n_tac, n_sds = grad_norm(g_tac), grad_norm(g_sds)
+    return SplitGradients(g_tac, g_sds, n_tac, n_sds, capped_scale(n_tac, n_sds, ratio)), out
+
+
 class SDSStep:
     """The guided part of a stage-1 step, with its own AdamW state when ``lr_factor > 0``."""
 
@@ -79,24 +106,25 @@ class SDSStep:
         """Add the (capped) SDS gradient of ``step`` to the tactile one in ``.grad``, or take
         its own AdamW step; returns the values to log."""
         cfg, params = self.guided.config, self.params
-        g_tac = copy_grads(params)
-        tactile_opt.zero_grad(set_to_none=True)
-        inv_s = inv_s_from_variance(variance, bound.radius)
-        images = guidance_images(field, bound, inv_s, self.renderer, cfg.views, self.margin,
-                                 generator, self.touches)
-        out = self.guided.backend(images, self.guided.prompt, step, generator)
-        (cfg.weight * out.loss).backward()
-        g_sds = copy_grads(params)
-        n_tac, n_sds = grad_norm(g_tac), grad_norm(g_sds)
-        scale = capped_scale(n_tac, n_sds, cfg.grad_ratio)
-        for p, a, b in zip(params, g_tac, g_sds, strict=True):
+
+        def backward() -> Any:
+            inv_s = inv_s_from_variance(variance, bound.radius)
+            images = guidance_images(field, bound, inv_s, self.renderer, cfg.views,
+                                     self.margin, generator, self.touches)
+            out = self.guided.backend(images, self.guided.prompt, step, generator)
+            (cfg.weight * out.loss).backward()
+            return out
+
+        split, out = guidance_gradient(params, backward, cfg.grad_ratio)
+        scale = split.scale
+        for p, a, b in zip(params, split.tactile, split.guidance, strict=True):
             p.grad = a + scale * b if self.own_opt is None else scale * b
         if self.own_opt is not None:  # the prior's own step, then the tactile one
             for grp_sds, grp in zip(self.own_opt.param_groups, tactile_opt.param_groups,
                                     strict=True):
                 grp_sds["lr"] = grp["lr"] * cfg.lr_factor
             self.own_opt.step()
-            for p, a in zip(params, g_tac, strict=True):
+            for p, a in zip(params, split.tactile, strict=True):
                 p.grad = a
-        return {"sds": float(out.loss.detach()), "grad_tactile": n_tac, "grad_sds": n_sds,
-                "sds_scale": scale, "t": out.t.tolist()}
+        return {"sds": float(out.loss.detach()), "grad_tactile": split.n_tactile,
+                "grad_sds": split.n_guidance, "sds_scale": scale, "t": out.t.tolist()}

@@ -9,14 +9,13 @@ from torch import Tensor
 
 from reconstruct.geometry import SceneBound
 from reconstruct.render import (
+    camera_normals,
     encode_normal_map,
     object_fov,
     orbit_cameras,
     pinhole_rays,
     rasterise,
 )
-
-_GL = torch.tensor([1.0, -1.0, -1.0], dtype=torch.float64)  # OpenCV -> OpenGL camera axes
 
 
 def mesh_normal_maps(verts: Tensor, faces: Tensor, bound: SceneBound, margin: float,
@@ -27,8 +26,7 @@ def mesh_normal_maps(verts: Tensor, faces: Tensor, bound: SceneBound, margin: fl
     cams, k = orbit_cameras(bound, count, generator, size=size, fov_deg=object_fov(margin))
     rays = pinhole_rays(k, cams, size, size)
     hits = rasterise(verts, faces, rays.origins.double(), rays.directions.double())
-    rot = cams[:, :3, :3].double()
     normal = hits.normal.reshape(count, size * size, 3)
-    n_cam = torch.einsum("bji,bmj->bmi", rot, normal) * _GL  # R^T n, then OpenGL axes
+    n_cam = camera_normals(cams[:, :3, :3].double(), normal)
     opacity = hits.hit.reshape(count, size, size).to(n_cam.dtype)
     return encode_normal_map(n_cam.reshape(count, size, size, 3), opacity).float()

@@ -20,6 +20,7 @@ Every random draw comes from one generator seeded by ``seed``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from functools import partial
 from typing import Any
@@ -35,7 +36,7 @@ from reconstruct.geometry.extract import keep_components
 from reconstruct.methods.base import ProgressCallback
 from reconstruct.observations import TactileObservations
 from reconstruct.stage1.near_touches import touch_weight
-from reconstruct.stage1.sds_step import Guided, capped_scale, copy_grads, grad_norm
+from reconstruct.stage1.sds_step import Guided, guidance_gradient
 from reconstruct.stage2.config import Stage2Config
 from reconstruct.stage2.guided_views import mesh_normal_maps
 from reconstruct.stage2.tactile_loss import stage2_terms
@@ -62,7 +63,7 @@ class DMTet(torch.nn.Module):
         self.anchor = None
         if points is not None and config.weights.anchor > 0:
             w = touch_weight(cKDTree(points), grid.vertices, *config.anchor_range)
-            self.anchor = (flat / r, torch.as_tensor(w))
+            self.anchor = (self.sdf.detach().clone(), torch.as_tensor(w))
 
     def anchor_loss(self) -> Tensor:
         """Mean over grid vertices of ``w |sdf - sdf_stage1|`` (w: 0 at the touches, 1 far)."""
@@ -81,9 +82,7 @@ class DMTet(torch.nn.Module):
 
 def tactile_total(terms: dict[str, Tensor], config: Stage2Config) -> Tensor:
     """The weighted sum of the stage-2 terms (:class:`Stage2Weights`)."""
-    w = config.weights
-    weights = {"depth": w.depth, "normal": w.normal, "surface": w.surface, "free": w.free,
-               "consistency": w.consistency, "anchor": w.anchor}
+    weights = dataclasses.asdict(config.weights)  # one weight per term, by name
     return sum(weights[k] * v for k, v in terms.items())
 
 
@@ -120,18 +119,18 @@ def _sds(model: DMTet, verts: Tensor, faces: Tensor, guided: Guided, bound: Scen
          ) -> dict[str, float]:
     """Add the capped SDS gradient of the current mesh to the tactile one in ``.grad``."""
     params = list(model.parameters())
-    g_tac = copy_grads(params)
-    for p in params:
-        p.grad = None
-    images = mesh_normal_maps(verts, faces, bound, margin, config.views, config.view_size, g)
-    out = guided.backend(images, guided.prompt, step, g)
-    (config.weights.sds * out.loss).backward()
-    g_sds = copy_grads(params)
-    n_tac, n_sds = grad_norm(g_tac), grad_norm(g_sds)
-    scale = capped_scale(n_tac, n_sds, config.grad_ratio)
-    for p, a, b in zip(params, g_tac, g_sds, strict=True):
-        p.grad = a + scale * b
-    return {"sds": float(out.loss.detach()), "sds_scale": scale}
+
+    def backward() -> Any:
+        images = mesh_normal_maps(verts, faces, bound, margin, config.views, config.view_size,
+                                  g)
+        out = guided.backend(images, guided.prompt, step, g)
+        (config.weights.sds * out.loss).backward()
+        return out
+
+    split, out = guidance_gradient(params, backward, config.grad_ratio)
+    for p, a, b in zip(params, split.tactile, split.guidance, strict=True):
+        p.grad = a + split.scale * b
+    return {"sds": float(out.loss.detach()), "sds_scale": split.scale}
 
 
 def refine(obs: TactileObservations, sdf_fn: Any, bound: SceneBound, config: Stage2Config,

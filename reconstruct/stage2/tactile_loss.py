@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from torch import Tensor
 
-from reconstruct.geometry import face_adjacency
+from reconstruct.geometry import face_adjacency, face_normals
 from reconstruct.losses import (
     depth_l1_loss,
     free_space_loss,
@@ -15,7 +15,6 @@ from reconstruct.losses import (
 )
 from reconstruct.render import (
     closest_points,
-    face_normals,
     mesh_scene,
     rasterise,
     vertex_normals,

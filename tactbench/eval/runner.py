@@ -244,10 +244,11 @@ def compute_job(task: tuple[Job, JobInput]) -> tuple[dict[str, Any], dict[str, b
     records, earlier = stage_info(mesh)
     stage_metrics: dict[str, Any] = {}
     if failure is None:
-        metrics = evaluate_mesh(mesh, record.mesh_world(), job.metric)
+        gt = record.mesh_world()
+        metrics = evaluate_mesh(mesh, gt, job.metric)
         failure = metrics.failure
         notes += [str(n) for n in getattr(mesh, "metadata", {}).get("notes", [])]
-        stage_metrics = {name: _metric_values(evaluate_mesh(m, record.mesh_world(), job.metric))
+        stage_metrics = {name: _metric_values(evaluate_mesh(m, gt, job.metric))
                          for name, m in earlier.items()}
     ply = _ply_bytes(mesh)
     result = _result_dict(job, data, registry.config_dict(config), failure, tb, metrics,
