@@ -2,7 +2,7 @@
 
     tactbench generate --shapes ci --touches 40 --out /tmp/ci40.h5
     python benchmarks/stage1_speed.py --data /tmp/ci40.h5 [--object bottle-0000] [--touches 20]
-        [--threads 1] [--steps 30] [--cases step,guided,object]
+        [--threads 1] [--steps 30] [--cases step,guided,prior,object,touchanything]
 
 Cases (cpu-fast profile of ``tactile-only`` / ``touchanything``, 20 touches of GelSight Mini
 240x320 images, one torch thread unless --threads):
@@ -11,9 +11,13 @@ Cases (cpu-fast profile of ``tactile-only`` / ``touchanything``, 20 touches of G
   guided  the same plus 4 orbit views rendered at 64x64 (render_normal_maps) and SDS with a
           tiny random Stable Diffusion (8/16-channel UNet and VAE, 16x16 latents at 64x64
           input, no download): the render and the gradient plumbing, not a real SD's cost
+  prior   the same with the embedded prior (4 views at 32x32, what ``touchanything`` runs)
   object  seconds per object of ``tactile-only`` cpu-fast (fit + marching cubes), 1 run, and
           the fit's mean seconds per step (hash levels as scheduled: 5 of 8 by step 500)
-Target (issue 4): at most 90 s per object on 2 cores. State the machine's load with the numbers.
+  touchanything  seconds per object of ``touchanything`` cpu-fast with the embedded prior
+          (stage 1 with its guided steps, marching cubes, stage 2), 1 run
+Targets (issue 15): tactile-only at most 30 s and touchanything at most 90 s per object, one
+torch thread, on a quiet core. State the machine's load with the numbers.
 """
 
 from __future__ import annotations
@@ -25,8 +29,9 @@ import statistics
 import sys
 import time
 
-from reconstruct.guidance import GuidanceConfig, ViewConfig
+from reconstruct.guidance import GuidanceConfig, ViewConfig, build_guidance
 from reconstruct.methods.tactile_only import TactileOnlyConfig, TactileOnlyMethod
+from reconstruct.methods.touchanything import TouchAnythingConfig, TouchAnythingMethod
 from reconstruct.observations import TactileObservations
 from reconstruct.stage1 import Guided, Stage1Config, fit_stage1
 from reconstruct.threads import TORCH_THREADS_ENV, torch_threads
@@ -62,7 +67,7 @@ def main() -> int:
     ap.add_argument("--touches", type=int, default=20)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--steps", type=int, default=30)
-    ap.add_argument("--cases", default="step,guided,object")
+    ap.add_argument("--cases", default="step,guided,prior,object,touchanything")
     args = ap.parse_args()
     if not os.path.exists(args.data):
         print(f"{args.data} not found; make it with: tactbench generate --shapes ci --touches 40 "
@@ -87,18 +92,42 @@ def main() -> int:
                            max(args.steps // 3, 5))
             print(f"guided  + 4 views 64x64 normal maps + SDS (tiny SD): "
                   f"{statistics.median(t):.3f} s/step (min {min(t):.3f}, {len(t)} steps)")
+        if "prior" in cases:
+            guidance = dataclasses.replace(TouchAnythingConfig().guidance, start=0)
+            guided = Guided(build_guidance(guidance), rec.prompt, guidance)
+            t = step_times(obs, guided, fast, max(args.steps // 3, 5))
+            print(f"prior   + {guidance.views.count} views {guidance.views.size}x"
+                  f"{guidance.views.size} + SDS (embedded prior): {statistics.median(t):.3f} "
+                  f"s/step (min {min(t):.3f}, {len(t)} steps)")
     if "object" in cases:
-        start = time.perf_counter()
-        mesh = TactileOnlyMethod().reconstruct(obs, rec.prompt, 0,
-                                               TactileOnlyConfig.profile("cpu-fast"))
-        cfg = TactileOnlyConfig.profile("cpu-fast").stage1
-        fit = mesh.metadata["stage1"]["seconds_fit"]
-        print(f"object  tactile-only cpu-fast: {time.perf_counter() - start:.1f} s "
-              f"({len(mesh.faces)} faces; fit {fit:.1f} s = "
-              f"{fit / (cfg.init.steps + cfg.optimiser.steps):.3f} s/step over {cfg.init.steps} "
-              f"hull + {cfg.optimiser.steps} steps, levels as scheduled); load average "
-              f"{os.getloadavg()[0]:.2f}")
+        time_tactile_only(obs, rec.prompt)
+    if "touchanything" in cases:
+        time_touchanything(obs, rec.prompt)
     return 0
+
+
+def time_tactile_only(obs: TactileObservations, prompt: str) -> None:
+    """Print one cpu-fast ``tactile-only`` object's seconds (fit, per step, meshing)."""
+    start = time.perf_counter()
+    mesh = TactileOnlyMethod().reconstruct(obs, prompt, 0, TactileOnlyConfig.profile("cpu-fast"))
+    total = time.perf_counter() - start
+    cfg = TactileOnlyConfig.profile("cpu-fast").stage1
+    fit = mesh.metadata["stage1"]["seconds_fit"]
+    print(f"object  tactile-only cpu-fast: {total:.1f} s (target 30 s; {len(mesh.faces)} "
+          f"faces; fit {fit:.1f} s = {fit / (cfg.init.steps + cfg.optimiser.steps):.3f} s/step "
+          f"over {cfg.init.steps} hull + {cfg.optimiser.steps} steps, levels as scheduled; "
+          f"meshing {total - fit:.1f} s); load average {os.getloadavg()[0]:.2f}")
+
+
+def time_touchanything(obs: TactileObservations, prompt: str) -> None:
+    """Print one cpu-fast ``touchanything`` object's seconds (stage 1, stage 2, total)."""
+    start = time.perf_counter()
+    mesh = TouchAnythingMethod().reconstruct(obs, prompt, 0, TouchAnythingConfig())
+    total = time.perf_counter() - start
+    s1 = mesh.metadata["stage1"]["seconds_fit"]
+    s2 = mesh.metadata.get("stage2", {}).get("seconds", 0.0)
+    print(f"object  touchanything cpu-fast: {total:.1f} s (target 90 s; stage-1 fit {s1:.1f} s, "
+          f"stage 2 {s2:.1f} s, the rest meshing); load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

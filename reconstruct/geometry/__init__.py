@@ -4,7 +4,7 @@ All in torch (CPU, fp32), world frame in metres, SDF negative inside, outward no
 """
 
 from reconstruct.geometry.bound import SceneBound, bound_from_points, uniform_in_bound
-from reconstruct.geometry.extract import extract_mesh, sample_grid
+from reconstruct.geometry.extract import extract_mesh, sample_grid, sample_grid_near
 from reconstruct.geometry.hash_grid import (
     PROFILES,
     HashEncoding,
@@ -50,4 +50,5 @@ __all__ = [
     "get_grid_profile",
     "get_sdf_profile",
     "sample_grid",
+    "sample_grid_near",
 ]

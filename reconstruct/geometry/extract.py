@@ -13,6 +13,34 @@ from reconstruct.geometry.bound import SceneBound
 from tactbench.errors import TactbenchError
 
 
+def grid_points(bound: SceneBound, resolution: int) -> tuple[Tensor, ...]:
+    """The float64 vertex coordinates of a ``resolution``-vertex grid along each cube axis."""
+    lo, hi = bound.cube()
+    return tuple(torch.linspace(float(lo[d]), float(hi[d]), resolution, dtype=torch.float64)
+                 for d in range(3))
+
+
+def _evaluate(sdf_fn: Callable[[Tensor], Tensor], points: Tensor, chunk: int) -> np.ndarray:
+    """(M,) float32 SDF values of float32 (M, 3) ``points``, ``chunk`` at a time; finite."""
+    out = np.empty(len(points), dtype=np.float32)
+    with torch.no_grad():
+        for s in range(0, len(points), chunk):
+            v = sdf_fn(points[s : s + chunk])
+            out[s : s + len(v)] = torch.as_tensor(v).detach().reshape(-1).float().cpu().numpy()
+    if not np.all(np.isfinite(out)):
+        raise TactbenchError(
+            "the SDF returned NaN or infinite values inside the bound; the optimisation "
+            "diverged: lower the learning rates or the loss weights"
+        )
+    return out
+
+
+def _points(axes: tuple[Tensor, ...], index: np.ndarray) -> Tensor:
+    """float32 (M, 3) grid points of the (M, 3) vertex indices ``index``."""
+    idx = torch.as_tensor(index)
+    return torch.stack([axes[d][idx[:, d]] for d in range(3)], 1).float()
+
+
 def sample_grid(
     sdf_fn: Callable[[Tensor], Tensor],
     bound: SceneBound,
@@ -29,20 +57,53 @@ def sample_grid(
     if int(chunk) < 1:
         raise TactbenchError(f"extraction chunk must be >= 1, got {chunk}")
     res = int(resolution)
-    lo, hi = bound.cube()
-    axes = [torch.linspace(float(lo[d]), float(hi[d]), res, dtype=torch.float64) for d in range(3)]
+    axes = grid_points(bound, res)
     grid = torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3).float()
-    out = np.empty(len(grid), dtype=np.float32)
-    with torch.no_grad():
-        for s in range(0, len(grid), int(chunk)):
-            v = sdf_fn(grid[s : s + int(chunk)])
-            out[s : s + len(v)] = torch.as_tensor(v).detach().reshape(-1).float().cpu().numpy()
-    if not np.all(np.isfinite(out)):
-        raise TactbenchError(
-            "the SDF returned NaN or infinite values inside the bound; the optimisation "
-            "diverged: lower the learning rates or the loss weights"
-        )
-    return out.reshape(res, res, res)
+    return _evaluate(sdf_fn, grid, int(chunk)).reshape(res, res, res)
+
+
+def sample_grid_near(
+    sdf_fn: Callable[[Tensor], Tensor],
+    bound: SceneBound,
+    resolution: int = 128,
+    level: float = 0.0,
+    lipschitz: float = 3.0,
+    chunk: int = 65536,
+    margin: float = 0.0,
+) -> np.ndarray:
+    """:func:`sample_grid` evaluated exactly only where the ``level`` set may pass.
+
+    The SDF is first sampled on every second vertex; a coarse cell (2 x 2 x 2 fine cells)
+    whose largest ``|f - level|`` at a corner exceeds ``lipschitz`` x its diagonal (+
+    ``margin`` metres) has no crossing (for a field whose gradient norm stays below
+    ``lipschitz``) and no value within ``margin`` of ``level``; its fine vertices take the
+    value of their nearest coarse vertex (same sign). Every other vertex is evaluated, so
+    marching cubes at ``level`` gives the same mesh as on the full grid, at about a quarter of
+    the evaluations.
+    """
+    res = int(resolution)
+    if res < 5:
+        return sample_grid(sdf_fn, bound, res, chunk)
+    axes = grid_points(bound, res)
+    ci = np.unique(np.r_[np.arange(0, res, 2), res - 1])  # coarse vertex indices per axis
+    cidx = np.stack(np.meshgrid(ci, ci, ci, indexing="ij"), -1).reshape(-1, 3)
+    nc = len(ci)
+    coarse = _evaluate(sdf_fn, _points(axes, cidx), int(chunk)).reshape(nc, nc, nc)
+    step = 2.0 * bound.radius / (res - 1)
+    d = np.abs(coarse - level)
+    far = np.max([d[a:nc - 1 + a, b:nc - 1 + b, c:nc - 1 + c]
+                  for a in (0, 1) for b in (0, 1) for c in (0, 1)], axis=0)
+    near = far <= lipschitz * np.sqrt(3.0) * 2.0 * step + margin  # (nc-1)^3 cells that may cross
+    # fine vertex v lies in coarse cell c when ci[c] <= v <= ci[c + 1]
+    v = np.arange(res)
+    member = ((ci[:-1][None] <= v[:, None]) & (v[:, None] <= ci[1:][None])).astype(np.float32)
+    need = np.einsum("ia,jb,kc,abc->ijk", member, member, member, near.astype(np.float32),
+                     optimize=True) > 0
+    nearest = np.searchsorted(ci, v - 0.5)  # the coarse index nearest each fine one (v // 2)
+    vol = coarse[np.ix_(nearest, nearest, nearest)].copy()
+    fine = np.argwhere(need)
+    vol[need] = _evaluate(sdf_fn, _points(axes, fine), int(chunk))
+    return vol
 
 
 def extract_mesh(
@@ -61,7 +122,7 @@ def extract_mesh(
     that reach the cube's faces are left open there. ``largest_only`` keeps the connected
     component with the most faces.
     """
-    vol = sample_grid(sdf_fn, bound, resolution, chunk)
+    vol = sample_grid_near(sdf_fn, bound, resolution, level, chunk=chunk)
     step = 2.0 * bound.radius / (vol.shape[0] - 1)
     mesh = mesh_volume(vol, bound.centre - bound.radius, step, level)
     if len(mesh.faces) == 0:

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F  # noqa: N812 - the usual alias
 from torch import Tensor, nn
 
 from tactbench.errors import TactbenchError, named
@@ -111,6 +112,32 @@ def get_grid_profile(name: str) -> HashGridConfig:
     return named(PROFILES, name, "hash-grid profile")
 
 
+class _Lookup(torch.autograd.Function):
+    """Weighted sums of table rows: ``out[m] = sum_k w[m, k] table[idx[m, k]]`` (M, F).
+
+    Forward through ``embedding_bag`` (one fused gather-and-sum, ~4x faster than gathering
+    (M, 8, F) rows); backward scatters ``w x grad`` into the table (as ``index_select``'s
+    backward) and, where ``w`` needs it, ``grad_w[m, k] = grad[m] . table[idx[m, k]]``. The
+    backward is built of differentiable ops, so double backward (autograd normals) works.
+    """
+
+    @staticmethod
+    def forward(ctx, table: Tensor, idx: Tensor, w: Tensor) -> Tensor:  # noqa: ANN001
+        ctx.save_for_backward(table, idx, w)
+        return F.embedding_bag(idx, table, per_sample_weights=w, mode="sum")
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor | None, None, Tensor | None]:  # noqa: ANN001
+        table, idx, w = ctx.saved_tensors
+        g_table = g_w = None
+        if ctx.needs_input_grad[0]:
+            rows = (grad[:, None, :] * w[..., None]).reshape(-1, table.shape[1])
+            g_table = table.new_zeros(table.shape).index_add(0, idx.reshape(-1), rows)
+        if ctx.needs_input_grad[2]:
+            g_w = (table[idx] * grad[:, None, :]).sum(-1)
+        return g_table, None, g_w
+
+
 class HashEncoding(nn.Module):
     """Multi-resolution hash encoding: (N, 3) points in [0, 1]^3 -> (N, levels * features).
 
@@ -177,32 +204,31 @@ class HashEncoding(nn.Module):
 
     # -- forward ---------------------------------------------------------------------------
     def _level_index_weight(self, x: Tensor, lvl: int) -> tuple[Tensor, Tensor]:
-        """Global table rows (N, 8) and trilinear weights (N, 8) of level ``lvl``.
+        """Global table rows (8, N) and trilinear weights (8, N) of level ``lvl``.
 
         Corner order k = 4 bx + 2 by + bz, with b = 0 the lower and b = 1 the upper corner.
+        Points run along the last axis, so every op is vectorised over them.
         """
         r = self.resolutions[lvl]
-        pos = x * r
+        pos = x.t() * r  # (3, N)
         base = torch.floor(pos).clamp_(0, r - 1)  # x == 1 uses the last cell
         frac = pos - base  # differentiable w.r.t. x
         ib = base.long()
-        corner = ib[:, :, None] + self._bits  # (N, 3, 2)
-        cx, cy, cz = corner[:, 0], corner[:, 1], corner[:, 2]  # (N, 2) each
+        corner = torch.stack((ib, ib + 1), 1)  # (3, 2, N)
+        cx, cy, cz = corner[0], corner[1], corner[2]  # (2, N) each
         if self.dense[lvl]:
             s = r + 1
-            idx = cx[:, :, None, None] + s * cy[:, None, :, None] + (s * s) * cz[:, None, None, :]
+            idx = cx[:, None, None] + s * cy[None, :, None] + (s * s) * cz[None, None, :]
         else:
             hx, hy, hz = cx * PRIMES[0], cy * PRIMES[1], cz * PRIMES[2]
-            idx = hx[:, :, None, None] ^ hy[:, None, :, None] ^ hz[:, None, None, :]
+            idx = hx[:, None, None] ^ hy[None, :, None] ^ hz[None, None, :]
             idx = idx & (self.sizes[lvl] - 1)
-        idx = idx.reshape(-1, 8) + self.offsets[lvl]
-        w1 = frac
         w0 = 1.0 - frac
-        wx = torch.stack((w0[:, 0], w1[:, 0]), 1)
-        wy = torch.stack((w0[:, 1], w1[:, 1]), 1)
-        wz = torch.stack((w0[:, 2], w1[:, 2]), 1)
-        w = (wx[:, :, None, None] * wy[:, None, :, None] * wz[:, None, None, :]).reshape(-1, 8)
-        return idx, w
+        wx = torch.stack((w0[0], frac[0]))
+        wy = torch.stack((w0[1], frac[1]))
+        wz = torch.stack((w0[2], frac[2]))
+        w = wx[:, None, None] * wy[None, :, None] * wz[None, None, :]
+        return idx.reshape(8, -1) + self.offsets[lvl], w.reshape(8, -1)
 
     def forward(self, x: Tensor) -> Tensor:
         """x: (N, 3) in [0, 1]^3 -> (N, levels * features); locked levels are zero."""
@@ -215,10 +241,10 @@ class HashEncoding(nn.Module):
         x = x.to(self.table.dtype).clamp(0.0, 1.0)
         na = self._active
         idx_w = [self._level_index_weight(x, lvl) for lvl in range(na)]
-        idx = torch.stack([iw[0] for iw in idx_w], 1)  # (N, na, 8)
-        w = torch.stack([iw[1] for iw in idx_w], 1)  # (N, na, 8)
-        feats = self.table.index_select(0, idx.reshape(-1)).reshape(n, na, 8, cfg.features)
-        out = (feats * w[..., None]).sum(2).reshape(n, na * cfg.features)
+        idx = torch.stack([iw[0] for iw in idx_w]).permute(2, 0, 1)  # (N, na, 8)
+        w = torch.stack([iw[1] for iw in idx_w]).permute(2, 0, 1)  # (N, na, 8)
+        out = _Lookup.apply(self.table, idx.reshape(-1, 8), w.reshape(-1, 8))
+        out = out.reshape(n, na * cfg.features)
         if na < cfg.levels:
             pad = out.new_zeros(n, (cfg.levels - na) * cfg.features)
             out = torch.cat((out, pad), 1)

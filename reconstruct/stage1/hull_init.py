@@ -115,7 +115,8 @@ def fit_hull(field: SDFField, hull: HullSDF, init: InitConfig, optimiser: Optimi
              generator: torch.Generator) -> float:
     """``init.steps`` of L1 between the field and the hull SDF (bound radii), Adam with the
     optimiser's grid and MLP learning rates; returns the final loss."""
-    opt = torch.optim.Adam(field.param_groups(optimiser.lr_grid, optimiser.lr_net), eps=1e-15)
+    opt = torch.optim.Adam(field.param_groups(optimiser.lr_grid, optimiser.lr_net), eps=1e-15,
+                           fused=True)
     loss = torch.zeros(())
     for _ in range(init.steps):
         x = hull.sample(init.points, field.bound, init.noise, generator)

@@ -63,7 +63,8 @@ def make_optimiser(field: SDFField, variance: torch.Tensor, config: Stage1Config
     o = config.optimiser
     groups = field.param_groups(o.lr_grid, o.lr_net)
     groups.append({"params": [variance], "lr": o.lr_variance, "name": "variance"})
-    opt = torch.optim.AdamW(groups, betas=o.betas, eps=1e-15, weight_decay=o.weight_decay)
+    opt = torch.optim.AdamW(groups, betas=o.betas, eps=1e-15, weight_decay=o.weight_decay,
+                            fused=True)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: o.lr_decay ** (s / max(o.steps - 1, 1)))
     return opt, sched

@@ -98,7 +98,8 @@ class SDSStep:
         self.own_opt = None
         if cfg.lr_factor > 0:
             own = [{"params": grp["params"], "lr": grp["lr"]} for grp in groups]
-            self.own_opt = torch.optim.AdamW(own, betas=betas, eps=1e-15, weight_decay=0.0)
+            self.own_opt = torch.optim.AdamW(own, betas=betas, eps=1e-15, weight_decay=0.0,
+                                            fused=True)
 
     def __call__(self, step: int, field: SDFField, bound: SceneBound, variance: Tensor,
                  tactile_opt: torch.optim.Optimizer, generator: torch.Generator

@@ -21,6 +21,7 @@ Every random draw comes from one generator seeded by ``seed``.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from functools import partial
 from typing import Any
@@ -31,7 +32,7 @@ import trimesh
 from scipy.spatial import cKDTree
 from torch import Tensor
 
-from reconstruct.geometry import SceneBound, band_tet_grid, marching_tets, sample_grid
+from reconstruct.geometry import SceneBound, band_tet_grid, marching_tets, sample_grid_near
 from reconstruct.geometry.extract import keep_components
 from reconstruct.methods.base import ProgressCallback
 from reconstruct.observations import TactileObservations
@@ -52,7 +53,10 @@ class DMTet(torch.nn.Module):
         """``points``: (N, 3) contact points, metres (for the anchor term; None: no anchor)."""
         super().__init__()
         r = float(bound.radius)
-        values = sample_grid(sdf_fn, bound, config.resolution + 1) - config.level * r
+        cell = 2.0 * r / config.resolution  # exact wherever a kept cell can reach
+        values = sample_grid_near(sdf_fn, bound, config.resolution + 1, config.level * r,
+                                  margin=(config.band + 3.0 * math.sqrt(3.0)) * cell)
+        values = values - config.level * r
         grid = band_tet_grid(values, bound, config.band)
         self.register_buffer("rest", torch.as_tensor(grid.vertices, dtype=torch.float64))
         self.register_buffer("tets", torch.as_tensor(grid.tets))

@@ -6,8 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from reconstruct.geometry import SceneBound, SDFField, extract_mesh, get_sdf_profile, sample_grid
-from reconstruct.geometry.extract import _winding_inward
+from reconstruct.geometry import (
+    SceneBound,
+    SDFField,
+    extract_mesh,
+    get_sdf_profile,
+    sample_grid,
+    sample_grid_near,
+)
+from reconstruct.geometry.extract import _winding_inward, mesh_volume
 from tactbench.errors import TactbenchError
 
 CENTRE = np.array([0.3, -0.12, 0.07])
@@ -91,3 +98,25 @@ def test_non_finite_sdf_raises():
         extract_mesh(lambda x: torch.full((len(x),), float("nan")), BOUND, resolution=8)
     with pytest.raises(TactbenchError):
         extract_mesh(sphere_sdf(CENTRE, R), BOUND, resolution=1)
+
+
+@pytest.mark.parametrize("res", [33, 48])
+def test_near_sampling_gives_the_full_grid_mesh(res):
+    """Two spheres (one merged blob at 48) and a small one: exact values wherever a cell may
+    cross the level (and within the margin of it), same signs everywhere, same mesh."""
+    def f(x):
+        a = (x - torch.tensor(CENTRE, dtype=torch.float32)).norm(dim=1) - 0.05
+        b = (x - torch.tensor(CENTRE + [0.06, 0, 0], dtype=torch.float32)).norm(dim=1) - 0.01
+        return torch.minimum(a, b)
+
+    full = sample_grid(f, BOUND, res)
+    for level, margin in ((0.0, 0.0), (-0.004, 0.02)):
+        near = sample_grid_near(f, BOUND, res, level, margin=margin)
+        assert np.array_equal(full > level, near > level)
+        step = 2 * BOUND.radius / (res - 1)
+        close = np.abs(full - level) < 2 * step + margin
+        assert close.any() and np.array_equal(full[close], near[close])
+        assert margin or (near != full).mean() > 0.3  # most of the cube was not evaluated
+        a = mesh_volume(full, CENTRE - 0.1, step, level)
+        b = mesh_volume(near, CENTRE - 0.1, step, level)
+        assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
