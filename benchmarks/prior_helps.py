@@ -5,8 +5,10 @@
 Generates the first ``--per-category`` bench-v1 objects of each category (seeds 0, 1, 2; 40
 touches stored), evaluates ``touchanything`` and ``tactile-only`` (cpu-fast) from the first
 ``--touches`` touches with ``tactbench eval`` (resumable), then prints mean EMD per category,
-the overall mean and in how many categories touchanything wins. Issue 5's bar: it wins overall
-and in at least 5 of the 6 categories.
+the overall mean, and per category whether touchanything is better by more than the spread
+between seeds (the std of the per-object differences). Issue 15's bar: mean EMD at least 20 %
+below tactile-only, better by more than the spread in all six categories. ``--report-only``
+prints the table of an existing ``--out`` folder.
 """
 
 from __future__ import annotations
@@ -29,8 +31,12 @@ def main() -> None:
     p.add_argument("--per-category", type=int, default=3)
     p.add_argument("--touches", default="20")
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--report-only", action="store_true", help="print the table of --out")
     args = p.parse_args()
     out = Path(args.out)
+    if args.report_only:
+        report(out / "results", args.touches)
+        return
     data = out / "bench.h5"
     code = tactbench(["generate", "--shapes", ",".join(CATEGORIES), "--per-category",
                       str(args.per_category), "--touches", "40", "--jobs", str(args.jobs),
@@ -40,22 +46,51 @@ def main() -> None:
                               str(args.jobs), "--out", str(out / "results"), "--quiet"])
     if code:
         raise SystemExit(code)
-    emd: dict[tuple[str, str], list[float]] = {}
+    report(out / "results", args.touches)
+
+
+def paired_emd(results: Path, touches: str) -> dict[str, dict[str, tuple[float, float]]]:
+    """{category: {object: (touchanything EMD, tactile-only EMD)}} of the objects both scored."""
+    emd: dict[str, dict[str, float]] = {m: {} for m in METHODS}
+    cats: dict[str, str] = {}
     for m in METHODS:
-        for f in sorted((out / "results" / m / f"t{args.touches}").glob("*.json")):
+        for f in sorted((results / m / f"t{touches}").glob("*.json")):
             r = json.loads(f.read_text())
             if r["status"] == "ok":
-                emd.setdefault((m, r["category"]), []).append(r["metrics"]["emd"])
-    print("\n| category | touchanything | tactile-only | winner |\n|---|---|---|---|")
-    wins = 0
+                emd[m][r["object_id"]] = r["metrics"]["emd"]
+                cats[r["object_id"]] = r["category"]
+    both = sorted(set(emd[METHODS[0]]) & set(emd[METHODS[1]]))
+    out: dict[str, dict[str, tuple[float, float]]] = {}
+    for o in both:
+        out.setdefault(cats[o], {})[o] = (emd[METHODS[0]][o], emd[METHODS[1]][o])
+    return out
+
+
+def report(results: Path, touches: str) -> None:
+    """Print issue 15's table: per category the two means, touchanything's change and the
+    spread between seeds (std of the per-object differences), and whether the bar is met."""
+    pairs = paired_emd(results, touches)
+    print("\n| category | touchanything | tactile-only | change | spread (std of differences) "
+          "| better by more than the spread |\n|---|---|---|---|---|---|")
+    clear, every = 0, []
     for c in CATEGORIES:
-        a, b = np.mean(emd[(METHODS[0], c)]), np.mean(emd[(METHODS[1], c)])
-        wins += a < b
-        print(f"| {c} | {a:.4f} | {b:.4f} | {METHODS[0] if a < b else METHODS[1]} |")
-    overall = [float(np.mean(sum((emd[(m, c)] for c in CATEGORIES), []))) for m in METHODS]
-    print(f"| all | {overall[0]:.4f} | {overall[1]:.4f} | "
-          f"{METHODS[0] if overall[0] < overall[1] else METHODS[1]} |")
-    print(f"\ntouchanything wins in {wins} of {len(CATEGORIES)} categories")
+        if c not in pairs:
+            continue
+        a, b = (np.array([v[i] for v in pairs[c].values()]) for i in (0, 1))
+        spread = float(np.std(a - b, ddof=1)) if len(a) > 1 else float("nan")
+        ok = b.mean() - a.mean() > spread
+        clear += ok
+        every += list(zip(a, b, strict=True))
+        print(f"| {c} ({len(a)}) | {a.mean():.4f} | {b.mean():.4f} | "
+              f"{100 * (a.mean() / b.mean() - 1):+.1f} % | {spread:.4f} | "
+              f"{'yes' if ok else 'no'} |")
+    a, b = (np.array([v[i] for v in every]) for i in (0, 1))
+    print(f"| all ({len(a)}) | {a.mean():.4f} | {b.mean():.4f} | "
+          f"{100 * (a.mean() / b.mean() - 1):+.1f} % | | {int((a < b).sum())} of {len(a)} "
+          f"objects better |")
+    print(f"\nbar (issue 15): mean EMD at least 20 % below tactile-only "
+          f"({'met' if a.mean() <= 0.8 * b.mean() else 'not met'}); better by more than the "
+          f"spread in {clear} of {len(pairs)} categories")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ All in torch (CPU, fp32), world frame in metres, SDF negative inside, outward no
 
 from reconstruct.geometry.bound import SceneBound, bound_from_points, uniform_in_bound
 from reconstruct.geometry.extract import extract_mesh, sample_grid, sample_grid_near
+from reconstruct.geometry.grid_sdf import GridSDF
 from reconstruct.geometry.hash_grid import (
     PROFILES,
     HashEncoding,
@@ -29,6 +30,7 @@ from reconstruct.geometry.tet_grid import TetGrid, band_tet_grid
 
 __all__ = [
     "PROFILES",
+    "GridSDF",
     "SDF_PROFILES",
     "HashEncoding",
     "HashGridConfig",

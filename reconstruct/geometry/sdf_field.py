@@ -178,22 +178,27 @@ class SDFField(nn.Module):
         u = self.to_unit(self._check(x))
         if eps is None and self.config.normals == "autograd":
             return self._autograd(u)
-        n = u.shape[0]
-        eps = self.fd_eps if eps is None else float(eps)
+        f, grad = self._finite_differences(u, self.fd_eps if eps is None else float(eps), True)
+        return f * self.radius, grad
+
+    def _finite_differences(self, u: Tensor, eps: float, centre: bool
+                            ) -> tuple[Tensor | None, Tensor]:
+        """(unit SDF at ``u`` (N,) when ``centre`` else None, (N, 3) finite-difference
+        gradient with step ``eps``), one field evaluation for all stencil points."""
+        n, c = u.shape[0], int(centre)
         if self.config.fd_points == 6:
             eye = torch.eye(3, dtype=u.dtype, device=u.device) * eps
-            pts = torch.cat((u, (u[:, None, :] + eye).reshape(-1, 3),
-                             (u[:, None, :] - eye).reshape(-1, 3)))
-            f = self.unit_sdf(pts)
-            plus = f[n:4 * n].reshape(n, 3)
-            minus = f[4 * n:].reshape(n, 3)
+            pts = [u] * c + [(u[:, None, :] + eye).reshape(-1, 3),
+                             (u[:, None, :] - eye).reshape(-1, 3)]
+            f = self.unit_sdf(torch.cat(pts))
+            plus = f[c * n:(c + 3) * n].reshape(n, 3)
+            minus = f[(c + 3) * n:].reshape(n, 3)
             grad = (plus - minus) / (2 * eps)
         else:
             k = self._tetra.to(u.dtype)
-            pts = torch.cat((u, (u[:, None, :] + eps * k).reshape(-1, 3)))
-            f = self.unit_sdf(pts)
-            grad = (f[n:].reshape(n, 4, 1) * k).sum(1) / (4 * eps)
-        return f[:n] * self.radius, grad
+            f = self.unit_sdf(torch.cat([u] * c + [(u[:, None, :] + eps * k).reshape(-1, 3)]))
+            grad = (f[c * n:].reshape(n, 4, 1) * k).sum(1) / (4 * eps)
+        return (f[:n] if centre else None), grad
 
     def _autograd(self, u: Tensor) -> tuple[Tensor, Tensor]:
         outer = torch.is_grad_enabled()
@@ -214,8 +219,11 @@ class SDFField(nn.Module):
         return s, F.normalize(g, dim=-1, eps=1e-12)
 
     def gradient(self, x: Tensor) -> Tensor:
-        """(N, 3) world metres -> (N, 3) unnormalised SDF gradient (for the eikonal loss)."""
-        return self.sdf_and_gradient(x)[1]
+        """(N, 3) world metres -> (N, 3) unnormalised SDF gradient (for the eikonal loss); with
+        finite differences the stencil alone is evaluated (no value at ``x``)."""
+        if self.config.normals == "autograd":
+            return self.sdf_and_gradient(x)[1]
+        return self._finite_differences(self.to_unit(self._check(x)), self.fd_eps, False)[1]
 
     # -- optimisation ----------------------------------------------------------------------
     def param_groups(self, lr_grid: float = 1e-2, lr_net: float = 1e-3) -> list[dict]:

@@ -119,16 +119,25 @@ class ViewConfig:
     prior's 2x2-supersampled training renders; never finer than the field's own step).
     touch_mask: (near, far) metres: SDS reaches a surface pixel with weight 0 within near of a
     contact point, rising to 1 at far; (0, 0): everywhere.
+    trace_grid: 0 (sphere-trace the field itself) or the vertices per axis of a grid copy of
+    the field that the tracing reads instead (:class:`~reconstruct.geometry.GridSDF`; the
+    volume rendering around the hit still evaluates the field, with gradients; 64: a 3x
+    cheaper render, docs/prior.md); trace_every: guided steps between refreshes of that copy.
     """
 
-    count: int = 4
+    count: int = 2
     size: int = 32
     normal_px: float = 0.0
     touch_mask: tuple[float, float] = (0.0, 0.0)
+    trace_grid: int = 64
+    trace_every: int = 20
 
     def __post_init__(self) -> None:
         if self.count < 1 or self.size < 8 or self.normal_px < 0:
             raise TactbenchError("guidance views need count >= 1, size >= 8, normal_px >= 0")
+        if not (self.trace_grid == 0 or self.trace_grid >= 16) or self.trace_every < 1:
+            raise TactbenchError(f"guidance.views.trace_grid {self.trace_grid}: need 0 (off) "
+                                 f"or >= 16 vertices per axis, and trace_every >= 1")
         if not 0 <= self.touch_mask[0] <= self.touch_mask[1]:
             raise TactbenchError(f"guidance.views.touch_mask {self.touch_mask}: need "
                                  "0 <= near <= far metres")

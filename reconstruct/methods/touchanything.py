@@ -27,15 +27,19 @@ from tactbench.errors import TactbenchError
 
 OPTIONS = ("use --guidance sd --sd-model DIR (a local Stable Diffusion folder) "
            "or --method tactile-only")
-GUIDED_STEPS = 300
+GUIDED_STEPS = 200
 """cpu-fast: guided steps after tactile-only's cpu-fast fit."""
+GUIDED_BAND_SAMPLES = 8
+"""cpu-fast: NeuS sections per ray of the guided renders (the renderer's profile has 16)."""
 
 
 def _cpu_fast_stage1() -> Stage1Config:
-    """tactile-only's cpu-fast fit, then ``GUIDED_STEPS`` more steps for the guidance."""
+    """tactile-only's cpu-fast fit, then ``GUIDED_STEPS`` more steps for the guidance, whose
+    renders take ``GUIDED_BAND_SAMPLES`` sections per ray."""
     base = Stage1Config.profile("cpu-fast")
     opt = dataclasses.replace(base.optimiser, steps=base.optimiser.steps + GUIDED_STEPS)
-    return dataclasses.replace(base, optimiser=opt)
+    renderer = dataclasses.replace(base.renderer, band_samples=GUIDED_BAND_SAMPLES)
+    return dataclasses.replace(base, optimiser=opt, renderer=renderer)
 
 
 @dataclass(frozen=True)
@@ -58,7 +62,7 @@ class TouchAnythingConfig(MethodConfig):
     def profiles(cls) -> dict[str, TouchAnythingConfig]:
         paper_guidance = GuidanceConfig(
             start=1000, weight=0.01, grad_ratio=0.0,
-            views=dataclasses.replace(GuidanceConfig().views, count=8, size=64),
+            views=dataclasses.replace(GuidanceConfig().views, count=8, size=64, trace_grid=0),
             sds=SDSConfig.preset("paper"))
         return {
             "cpu-fast": cls(),

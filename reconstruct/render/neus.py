@@ -265,13 +265,15 @@ def render_rays(
     radius: float,
     generator: torch.Generator | None = None,
     background: Tensor | None = None,
+    tracer: SDFLike | None = None,
 ) -> dict[str, Tensor]:
     """Volume-render N rays (module docstring for the algorithm).
 
     inv_s: scalar NeuS sharpness s > 0 in 1/metres (differentiable); radius: scene-bound
     radius in metres (scales the config's lengths); generator: jitters the band samples
     (training), None = deterministic; background: (3,) added to ``normal`` as
-    ``(1 - opacity) * background``.
+    ``(1 - opacity) * background``; tracer: the SDF that step 1 traces (default ``field``;
+    e.g. a :class:`~reconstruct.geometry.GridSDF` copy of it: only its ``sdf`` is read).
     Returns (N = len(rays), M = rays that got samples, S = config.band_samples):
       depth (N,) sum_i w_i t_i (metres along the unit direction; 0 where empty; divide by
         opacity for the expected distance of a partly opaque ray), z_depth (N,) = depth *
@@ -284,7 +286,7 @@ def render_rays(
     """
     s = _sharpness(inv_s, radius)
     n, samples = len(rays), config.band_samples
-    t_hit, centre, f_min = sphere_trace(field, rays, config, radius)
+    t_hit, centre, f_min = sphere_trace(tracer or field, rays, config, radius)
     h = float((config.band_sharpness / s.detach()).clamp(config.band_min * radius,
                                                           config.band_max * radius))
     idx = ((rays.far > rays.near) & (f_min < h)).nonzero().squeeze(1)

@@ -41,10 +41,12 @@ def render_pinhole(
     config: NeuSConfig,
     bound: BoundLike,
     generator: torch.Generator | None = None,
+    tracer: SDFLike | None = None,
 ) -> dict[str, Tensor]:
     """Render every pixel of B cameras, rays clipped to the bound sphere.
 
-    cam_to_world (B,4,4) or (4,4) OpenCV; intrinsics (3,3) or (B,3,3).
+    cam_to_world (B,4,4) or (4,4) OpenCV; intrinsics (3,3) or (B,3,3); tracer: what the
+    sphere tracing reads instead of ``field`` (``render_rays``).
     Returns depth (B,H,W) t along the ray (0 where empty), z_depth (B,H,W) camera z-depth,
     opacity (B,H,W), normal (B,H,W,3) world (weight-composited), normal_cam (B,H,W,3) the
     same in OpenGL camera axes, and ``rays`` (the render_rays output, for extra losses).
@@ -54,7 +56,8 @@ def render_pinhole(
     b = pose.shape[0]
     rays = pinhole_rays(intrinsics, pose, rows, cols)
     rays = ray_sphere_interval(rays, bound.centre, float(bound.radius))
-    out = render_rays(field, rays, inv_s, config, float(bound.radius), generator=generator)
+    out = render_rays(field, rays, inv_s, config, float(bound.radius), generator=generator,
+                      tracer=tracer)
     normal = out["normal"].reshape(b, rows * cols, 3)
     n_cam = camera_normals(pose[:, :3, :3], normal)
     return {

@@ -48,17 +48,18 @@ def guidance_view(field: SDFField, fov_deg: float, render_size: int, normal_px: 
 
 def guidance_images(field: SDFField, bound: SceneBound, inv_s: Tensor, renderer: NeuSConfig,
                     views: ViewConfig, margin: float, generator: torch.Generator,
-                    touches: cKDTree | None = None) -> Tensor:
+                    touches: cKDTree | None = None, tracer: SDFLike | None = None) -> Tensor:
     """(views.count, 3, S, S) normal maps of ``field`` for the guidance (module docstring).
 
     ``margin``: the bound's margin around the contact points (sets the field of view);
-    ``touches``: a KD-tree of the contact points (needed for the touch mask).
+    ``touches``: a KD-tree of the contact points (needed for the touch mask); ``tracer``: what
+    the sphere tracing reads (e.g. a :class:`~reconstruct.geometry.GridSDF` of ``field``).
     """
     fov = object_fov(margin)
     s = views.size
     cams, k = orbit_cameras(bound, views.count, generator, size=s, fov_deg=fov)
     view = guidance_view(field, fov, s, views.normal_px)
-    out = render_pinhole(view, cams, k, s, s, inv_s, renderer, bound, generator)
+    out = render_pinhole(view, cams, k, s, s, inv_s, renderer, bound, generator, tracer)
     images = encode_normal_map(out["normal_cam"], out["opacity"], renderer.normalize_normals)
     near, far = views.touch_mask
     if touches is None or far <= 0:

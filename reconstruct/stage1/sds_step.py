@@ -20,7 +20,7 @@ import torch
 from scipy.spatial import cKDTree
 from torch import Tensor
 
-from reconstruct.geometry import SceneBound, SDFField
+from reconstruct.geometry import GridSDF, SceneBound, SDFField
 from reconstruct.guidance import Guidance, GuidanceConfig
 from reconstruct.render import NeuSConfig, inv_s_from_variance
 from reconstruct.stage1.guided_views import guidance_images
@@ -95,6 +95,8 @@ class SDSStep:
         self.guided, self.renderer, self.margin = guided, renderer, margin
         self.params = [p for grp in groups for p in grp["params"]]
         self.touches = cKDTree(points) if cfg.views.touch_mask[1] > 0 else None
+        self.tracer: GridSDF | None = None
+        self.calls = 0
         self.own_opt = None
         if cfg.lr_factor > 0:
             own = [{"params": grp["params"], "lr": grp["lr"]} for grp in groups]
@@ -107,11 +109,15 @@ class SDSStep:
         """Add the (capped) SDS gradient of ``step`` to the tactile one in ``.grad``, or take
         its own AdamW step; returns the values to log."""
         cfg, params = self.guided.config, self.params
+        views = cfg.views
+        if views.trace_grid and self.calls % views.trace_every == 0:
+            self.tracer = GridSDF.sample(field.sdf, bound, views.trace_grid)
+        self.calls += 1
 
         def backward() -> Any:
             inv_s = inv_s_from_variance(variance, bound.radius)
-            images = guidance_images(field, bound, inv_s, self.renderer, cfg.views,
-                                     self.margin, generator, self.touches)
+            images = guidance_images(field, bound, inv_s, self.renderer, views, self.margin,
+                                     generator, self.touches, self.tracer)
             out = self.guided.backend(images, self.guided.prompt, step, generator)
             (cfg.weight * out.loss).backward()
             return out

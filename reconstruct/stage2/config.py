@@ -61,7 +61,7 @@ class Stage2Config:
     :class:`Stage2Weights`; log_every: history interval.
     """
 
-    steps: int = 100
+    steps: int = 60
     resolution: int = 96
     band: float = 3.0
     level: float = 0.0

@@ -10,6 +10,7 @@ import pytest
 import torch
 from render_fields import BoxSDF, PlaneSDF, SphereSDF
 
+from reconstruct.geometry import GridSDF, SceneBound
 from reconstruct.render import (
     PROFILES,
     NeuSConfig,
@@ -160,3 +161,40 @@ def test_empty_intervals_and_bad_inputs():
     with pytest.raises(TactbenchError):
         NeuSConfig(band_min=0.5, band_max=0.1)
     assert set(PROFILES) == {"paper", "cpu-fast"}
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_tracing_a_grid_copy_renders_the_same_sphere(mode):
+    """Sphere tracing a 48^3 GridSDF copy, then rendering the field itself around the hit:
+    the same depth and normals as tracing the field, and gradients still reach the field."""
+    g = torch.Generator().manual_seed(1)
+    rays, c = _rays_at(torch.rand(300, generator=g) * 0.95 * R, seed=2)
+    cfg = replace(CFG, normals=mode)
+    sphere = SphereSDF(CENTRE, R)
+    grid = GridSDF.sample(sphere.sdf, SceneBound(CENTRE, BOUND_R), 48)
+    base = render_rays(sphere, rays, torch.tensor(1e4), cfg, BOUND_R)
+    out = render_rays(sphere, rays, torch.tensor(1e4), cfg, BOUND_R, tracer=grid)
+    t, _ = _analytic_hit(rays, c)
+    assert float((out["depth"].detach() - t).abs().max()) < 1e-4
+    assert float((out["opacity"].detach() - base["opacity"].detach()).abs().max()) < 1e-3
+    base["depth"].sum().backward()
+    expected = float(sphere.radius.grad)
+    sphere.radius.grad = None
+    out["depth"].sum().backward()
+    assert expected < -len(t) and float(sphere.radius.grad) == pytest.approx(expected, rel=1e-3)
+
+
+def test_grid_sdf_interpolates_trilinearly():
+    """A plane's SDF is reproduced exactly near its zero level, within a cell's change of it
+    far away (sampled exactly only near the surface), and clamped outside the cube."""
+    bound = SceneBound(CENTRE, BOUND_R)
+    a = torch.tensor([0.3, -0.5, 0.8]) / math.sqrt(0.98)
+    c = torch.tensor(CENTRE, dtype=torch.float32)
+    grid = GridSDF.sample(lambda x: (x - c) @ a, bound, 33)
+    x = c + (torch.rand(2000, 3, generator=torch.Generator().manual_seed(0)) * 2 - 1) * BOUND_R
+    err, f = (grid.sdf(x) - (x - c) @ a).abs(), ((x - c) @ a).abs()
+    cell = 2 * BOUND_R / 32
+    assert float(err[f < 2 * cell].max()) < 1e-6 and float(err.max()) < 2 * cell
+    far = c[None] + torch.tensor([[2 * BOUND_R, 0, 0]])
+    edge = c[None] + torch.tensor([[BOUND_R, 0, 0]])
+    assert float(grid.sdf(far)) == pytest.approx(float(grid.sdf(edge)), abs=1e-7)

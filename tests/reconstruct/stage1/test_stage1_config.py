@@ -26,9 +26,10 @@ def test_guidance_belongs_to_touchanything_alone():
         "cpu-fast", "paper"}
     assert not any("guidance" in k or "sds" in k for k in TactileOnlyConfig().to_dict()["stage1"])
     ta, paper = TouchAnythingConfig.profile("cpu-fast"), TouchAnythingConfig.profile("paper")
-    assert ta.stage1.optimiser.steps == 800 and ta.guidance.start == 500
-    assert (ta.guidance.grad_ratio, ta.guidance.views.size, ta.guidance.sds.guidance_scale) == (
-        0.3, 32, 1.5)
+    assert ta.stage1.optimiser.steps == 700 and ta.guidance.start == 500
+    assert (ta.guidance.grad_ratio, ta.guidance.views.count, ta.guidance.views.size,
+            ta.guidance.views.trace_grid, ta.guidance.sds.guidance_scale) == (0.3, 2, 32, 64, 1.5)
+    assert ta.stage1.renderer.band_samples == 8 and paper.guidance.views.trace_grid == 0
     assert (paper.guidance.start, paper.guidance.weight, paper.guidance.views.count,
             paper.guidance.views.size, paper.guidance.sds.guidance_scale) == (
         1000, 0.01, 8, 64, 35.0)
