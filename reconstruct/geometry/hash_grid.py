@@ -122,12 +122,12 @@ class _Lookup(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, table: Tensor, idx: Tensor, w: Tensor) -> Tensor:  # noqa: ANN001
+    def forward(ctx, table: Tensor, idx: Tensor, w: Tensor) -> Tensor:
         ctx.save_for_backward(table, idx, w)
         return F.embedding_bag(idx, table, per_sample_weights=w, mode="sum")
 
     @staticmethod
-    def backward(ctx, grad: Tensor) -> tuple[Tensor | None, None, Tensor | None]:  # noqa: ANN001
+    def backward(ctx, grad: Tensor) -> tuple[Tensor | None, None, Tensor | None]:
         table, idx, w = ctx.saved_tensors
         g_table = g_w = None
         if ctx.needs_input_grad[0]:
@@ -168,8 +168,6 @@ class HashEncoding(nn.Module):
         table = torch.empty(total, cfg.features).uniform_(-1e-4, 1e-4, generator=gen)
         self.table = nn.Parameter(table)
         self._active = cfg.active_levels(0)  # as at step 0; set_step / set_active change it
-        bits = torch.tensor([0, 1], dtype=torch.long)
-        self.register_buffer("_bits", bits, persistent=False)
 
     # -- progressive unlocking -------------------------------------------------------------
     @property

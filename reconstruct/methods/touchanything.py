@@ -50,8 +50,9 @@ class TouchAnythingConfig(MethodConfig):
     setting (:class:`GuidanceConfig`: backend, prompt, when and how strongly SDS acts, the
     views it sees, the SDS schedule); stage2: the DMTet refinement after stage 1
     (:class:`Stage2Config`; ``stage2.steps=0`` skips it). cpu-fast: 500 tactile steps, then
-    300 guided steps of 4 views at 32x32 (the embedded prior's resolution), SDS capped at
-    0.3 x the tactile gradient (docs/prior.md), CFG 1.5; then stage 2's cpu-fast profile.
+    200 guided steps of 2 views at 32x32 (the embedded prior's resolution; traced on a 64^3
+    grid copy of the field, 8 NeuS sections per ray), SDS capped at 0.3 x the tactile gradient
+    (docs/prior.md), CFG 1.5; then stage 2's cpu-fast profile.
     """
 
     stage1: Stage1Config = field(default_factory=_cpu_fast_stage1)

@@ -97,7 +97,7 @@ class Stage2Config:
     @classmethod
     def profiles(cls) -> dict[str, Stage2Config]:
         """``cpu-fast`` (the defaults, chosen on training seeds: docs/methods.md): grid 96,
-        100 steps, normal consistency 300, no guidance (it did not lower the EMD there and
+        60 steps, normal consistency 300, no guidance (it did not lower the EMD there and
         cost 60 % more); ``paper``: grid 256, the paper's weights, learning rate and threshold
         -0.03, 4 views at 512 (area-averaged down to the embedded prior's 32 pixels)."""
         paper = cls(steps=2000, resolution=256, level=-0.03, lr_sdf=1e-2, lr_deform=1e-2,
