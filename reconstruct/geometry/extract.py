@@ -13,8 +13,13 @@ from reconstruct.geometry.bound import SceneBound
 from tactbench.errors import TactbenchError
 
 
-def grid_points(bound: SceneBound, resolution: int) -> tuple[Tensor, ...]:
-    """The float64 vertex coordinates of a ``resolution``-vertex grid along each cube axis."""
+def _grid_axes(bound: SceneBound, resolution: int, chunk: int) -> tuple[Tensor, ...]:
+    """The float64 vertex coordinates of a ``resolution``-vertex grid along each cube axis
+    (after checking ``resolution`` and the evaluation ``chunk``)."""
+    if int(resolution) < 2:
+        raise TactbenchError(f"marching-cubes resolution must be >= 2, got {resolution}")
+    if int(chunk) < 1:
+        raise TactbenchError(f"extraction chunk must be >= 1, got {chunk}")
     lo, hi = bound.cube()
     return tuple(torch.linspace(float(lo[d]), float(hi[d]), resolution, dtype=torch.float64)
                  for d in range(3))
@@ -52,12 +57,8 @@ def sample_grid(
     Vertex (i, j, k) is at ``centre - radius + (i, j, k) * 2 radius / (res - 1)`` (metres).
     ``sdf_fn`` gets float32 (M, 3) world points (M <= chunk) and returns (M,) metres.
     """
-    if int(resolution) < 2:
-        raise TactbenchError(f"marching-cubes resolution must be >= 2, got {resolution}")
-    if int(chunk) < 1:
-        raise TactbenchError(f"extraction chunk must be >= 1, got {chunk}")
     res = int(resolution)
-    axes = grid_points(bound, res)
+    axes = _grid_axes(bound, res, chunk)
     grid = torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3).float()
     return _evaluate(sdf_fn, grid, int(chunk)).reshape(res, res, res)
 
@@ -82,9 +83,9 @@ def sample_grid_near(
     the evaluations.
     """
     res = int(resolution)
+    axes = _grid_axes(bound, res, chunk)
     if res < 5:
         return sample_grid(sdf_fn, bound, res, chunk)
-    axes = grid_points(bound, res)
     ci = np.unique(np.r_[np.arange(0, res, 2), res - 1])  # coarse vertex indices per axis
     cidx = np.stack(np.meshgrid(ci, ci, ci, indexing="ij"), -1).reshape(-1, 3)
     nc = len(ci)
@@ -99,7 +100,7 @@ def sample_grid_near(
     member = ((ci[:-1][None] <= v[:, None]) & (v[:, None] <= ci[1:][None])).astype(np.float32)
     need = np.einsum("ia,jb,kc,abc->ijk", member, member, member, near.astype(np.float32),
                      optimize=True) > 0
-    nearest = np.searchsorted(ci, v - 0.5)  # the coarse index nearest each fine one (v // 2)
+    nearest = (v + 1) // 2  # per fine vertex, a coarse one that is a corner of all its cells
     vol = coarse[np.ix_(nearest, nearest, nearest)].copy()
     fine = np.argwhere(need)
     vol[need] = _evaluate(sdf_fn, _points(axes, fine), int(chunk))
