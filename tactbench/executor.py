@@ -31,10 +31,12 @@ from tactbench.errors import TactbenchError
 EXECUTORS = ("local", "ray")
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                "NUMEXPR_NUM_THREADS")
-CPU_PATHS = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
-"""The code paths torch's kernels, MKL and oneDNN take on a CPU with AVX2: the same on an AVX2
-and an AVX-512 machine (measured, docs/reproducibility.md: switching one library's path on
-one machine moved an object's tactile-only or touchsdf EMD by up to 8 %)."""
+CPU_PATHS = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2",
+             "FBGEMM_ENABLE_INSTRUCTIONS": "AVX2"}
+"""The code paths torch's kernels, MKL, oneDNN and FBGEMM (torch's ``embedding_bag``, the hash
+grid's lookup) take on a CPU with AVX2: the same on an AVX2 and an AVX-512 machine (measured,
+docs/reproducibility.md: switching one library's path on one machine moved an object's
+tactile-only or touchsdf EMD by up to 8 %)."""
 
 
 @dataclass(frozen=True)
