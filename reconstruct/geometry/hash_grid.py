@@ -132,7 +132,7 @@ class _Lookup(torch.autograd.Function):
         g_table = g_w = None
         if ctx.needs_input_grad[0]:
             rows = (grad[:, None, :] * w[..., None]).reshape(-1, table.shape[1])
-            g_table = table.new_zeros(table.shape).index_add(0, idx.reshape(-1), rows)
+            g_table = table.new_zeros(table.shape).index_add_(0, idx.reshape(-1), rows)
         if ctx.needs_input_grad[2]:
             g_w = (table[idx] * grad[:, None, :]).sum(-1)
         return g_table, None, g_w
