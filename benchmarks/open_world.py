@@ -15,27 +15,17 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
 
 from tactbench.cli import main as tactbench
+from tactbench.eval.report import finished_emd
 from tactbench.shapes import object_set
 from tactbench.shapes.sets import open_meshes_manifest
 
 METHODS = ("hull", "poisson", "tactile-only", "touchsdf", "touchanything")
 SIDE = ("bunny", "duck", "nut", "torus")  # the nut and the torus are y-up, the others z-up
-
-
-def _emd(results: Path, method: str, touches: str) -> dict[str, float]:
-    """object id -> EMD of the finished results of one method."""
-    out = {}
-    for f in sorted((results / method / f"t{touches}").glob("*.json")):
-        r = json.loads(f.read_text())
-        if r["status"] == "ok":
-            out[r["object_id"]] = float(r["metrics"]["emd"])
-    return out
 
 
 def _mesh_rows() -> dict[str, dict[str, str]]:
@@ -103,7 +93,8 @@ def main() -> None:
                                       "--quiet", "--no-figure"])
             if code:
                 raise SystemExit(code)
-    emd = {m: _emd(out / "results", m, args.touches) for m in METHODS}
+    emd = {m: {o: e for o, (_, e) in finished_emd(out / "results", m, args.touches).items()}
+           for m in METHODS}
     sources = _sources()
     groups = {s: [o for o, src in sources.items() if src == s]
               for s in dict.fromkeys(sources.values())}

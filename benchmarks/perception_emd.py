@@ -15,23 +15,13 @@ Columns with no result yet (an unfinished run) print as n/a.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from tactbench.cli import main as tactbench
+from tactbench.eval.report import finished_emd
 from tactbench.shapes import CATEGORIES
-
-
-def _emd(results: Path, column: str, touches: str) -> dict[str, tuple[str, float]]:
-    """object id -> (category, EMD) of the finished results of one column."""
-    out = {}
-    for f in sorted((results / column / f"t{touches}").glob("*.json")):
-        r = json.loads(f.read_text())
-        if r["status"] == "ok":
-            out[r["object_id"]] = (r["category"], r["metrics"]["emd"])
-    return out
 
 
 def main() -> None:
@@ -60,7 +50,7 @@ def main() -> None:
             raise SystemExit(code)
     for method in args.methods.split(","):
         cols = [method if q == "oracle" else f"{method}@{q}" for q in perceptions]
-        emd = {c: _emd(out / "results", c, args.touches) for c in cols}
+        emd = {c: finished_emd(out / "results", c, args.touches) for c in cols}
         print(f"\n{method}, mean EMD over the objects (n = objects scored)\n")
         print("| category | " + " | ".join(cols) + " |")
         print("|---" * (len(cols) + 1) + "|")

@@ -14,12 +14,12 @@ prints the table of an existing ``--out`` folder.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from tactbench.cli import main as tactbench
+from tactbench.eval.report import finished_emd
 from tactbench.shapes import CATEGORIES
 
 METHODS = ("touchanything", "tactile-only")
@@ -51,18 +51,10 @@ def main() -> None:
 
 def paired_emd(results: Path, touches: str) -> dict[str, dict[str, tuple[float, float]]]:
     """{category: {object: (touchanything EMD, tactile-only EMD)}} of the objects both scored."""
-    emd: dict[str, dict[str, float]] = {m: {} for m in METHODS}
-    cats: dict[str, str] = {}
-    for m in METHODS:
-        for f in sorted((results / m / f"t{touches}").glob("*.json")):
-            r = json.loads(f.read_text())
-            if r["status"] == "ok":
-                emd[m][r["object_id"]] = r["metrics"]["emd"]
-                cats[r["object_id"]] = r["category"]
-    both = sorted(set(emd[METHODS[0]]) & set(emd[METHODS[1]]))
+    a, b = (finished_emd(results, m, touches) for m in METHODS)
     out: dict[str, dict[str, tuple[float, float]]] = {}
-    for o in both:
-        out.setdefault(cats[o], {})[o] = (emd[METHODS[0]][o], emd[METHODS[1]][o])
+    for o in sorted(set(a) & set(b)):
+        out.setdefault(a[o][0], {})[o] = (a[o][1], b[o][1])
     return out
 
 

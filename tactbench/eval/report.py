@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -15,6 +16,17 @@ from tactbench.outputs import atomic_write
 
 if TYPE_CHECKING:  # pragma: no cover
     from tactbench.eval.figures import View
+
+def finished_emd(results: Path, column: str, touches: str) -> dict[str, tuple[str, float]]:
+    """object id -> (category, EMD) of the finished results of one column
+    (``<results>/<column>/t<touches>/*.json`` with status ok)."""
+    out = {}
+    for f in sorted((Path(results) / column / f"t{touches}").glob("*.json")):
+        r = json.loads(f.read_text())
+        if r["status"] == "ok":
+            out[r["object_id"]] = (r["category"], float(r["metrics"]["emd"]))
+    return out
+
 
 FRAME_COLUMNS = ("object_id", "category", "method", "touches", "profile", "status", "failure",
                  *METRIC_NAMES, "runtime_s")
