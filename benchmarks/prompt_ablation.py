@@ -14,7 +14,6 @@ Prompts: ``incorrect`` "an airplane" (a category the prior knows but the objects
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -23,6 +22,7 @@ import numpy as np
 
 from tactbench.cli import main as tactbench
 from tactbench.dataset import open_dataset
+from tactbench.eval.report import finished_emd
 from tactbench.shapes import describe
 
 PROMPTS = ("incorrect", "empty", "class", "detailed")
@@ -56,9 +56,7 @@ def collect(out: Path, variants: list[str], touches: list[str]) -> dict:
     table = {}
     for v in variants:
         for t in touches:
-            emds = [json.loads(p.read_text())["metrics"]["emd"]
-                    for p in sorted((out / v / "touchanything" / f"t{t}").glob("*.json"))
-                    if json.loads(p.read_text())["status"] == "ok"]
+            emds = [e for _, e in finished_emd(out / v, "touchanything", t).values()]
             table[(v, t)] = (float(np.mean(emds)), float(np.std(emds)), len(emds))
     return table
 
