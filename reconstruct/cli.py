@@ -47,14 +47,24 @@ def _md5(path: str) -> str:
     return h.hexdigest()
 
 
+def _init_record(path: str) -> dict:
+    """What a warm start began from: the file, its md5 and its own manifest (if beside it)."""
+    manifest = Path(path).with_name("manifest.json")
+    record = {"file": Path(path).name, "md5": _md5(path)}
+    if manifest.is_file():
+        record["manifest"] = json.loads(manifest.read_text())
+    return record
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from reconstruct.guidance.prior.model import default_weights
+    from reconstruct.guidance.prior.model import default_weights, load_prior
     from reconstruct.guidance.prior.train import PriorData, PriorTrainConfig, train_prior
 
     data = PriorData.load(args.data)
-    cfg = PriorTrainConfig(steps=args.steps, batch=args.batch, threads=args.threads,
+    init = load_prior(args.init) if args.init else None
+    cfg = PriorTrainConfig(steps=args.steps, batch=args.batch, lr=args.lr, threads=args.threads,
                            seed=args.seed)
     out = Path(args.out) if args.out else default_weights()
     bar = tqdm(total=cfg.steps, desc="prior", unit="step", disable=args.quiet)
@@ -64,13 +74,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
         bar.set_postfix(loss=f"{loss:.4f}", refresh=False)
         bar.refresh()
 
-    log = train_prior(data, cfg, out, progress)
+    log = train_prior(data, cfg, out, progress, init, Path(args.init).name if init else "")
     bar.close()
+    command = (f"tactbench prior train --data {Path(args.data).name} --steps {cfg.steps} "
+               f"--batch {cfg.batch} --lr {cfg.lr:g} --threads {cfg.threads} --seed {cfg.seed}"
+               + (f" --init {Path(args.init).name}" if init else ""))
     manifest = {
         "weights": out.name,
-        "command": "tactbench prior render --out prior_data.npz && tactbench prior train "
-                   f"--data prior_data.npz --steps {cfg.steps} --batch {cfg.batch} "
-                   f"--threads {cfg.threads} --seed {cfg.seed}",
+        "command": command,
+        **({"init": _init_record(args.init)} if init else {}),
         "data": {"file": str(args.data), "md5": _md5(args.data),
                  "categories": list(data.categories),
                  "shapes_per_category": int(data.images.shape[1]),
@@ -175,6 +187,9 @@ def add_prior_commands(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--out", default=None, help="weights file (default: assets/prior/prior.pt)")
     t.add_argument("--steps", type=int, default=6000)
     t.add_argument("--batch", type=int, default=48)
+    t.add_argument("--lr", type=float, default=5e-4, help="peak AdamW learning rate")
+    t.add_argument("--init", default=None,
+                   help="start from this prior.pt (same architecture) instead of from scratch")
     t.add_argument("--threads", type=int, default=2, help="torch threads")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--quiet", action="store_true")

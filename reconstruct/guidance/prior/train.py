@@ -6,7 +6,8 @@ teaches the unconditional model classifier-free guidance needs), and minimises t
 MSE of the UNet and the text encoder together (AdamW, linear warm-up then cosine decay). An
 exponential moving average (EMA) of the weights is what gets saved. A checkpoint
 (``<out>.ckpt``) is written every ``checkpoint_every`` steps and picked up on rerun with the
-same settings, so an interrupted run loses at most that many steps.
+same settings, so an interrupted run loses at most that many steps. A run can start from an
+earlier prior's weights (``init``: fine-tuning on a larger training set) instead of from scratch.
 """
 
 from __future__ import annotations
@@ -140,6 +141,23 @@ def validation_loss(model: PriorModel, data: PriorData, shapes: slice, prompt: s
     return total / per_t
 
 
+def warm_start(model: PriorModel, init: PriorModel) -> None:
+    """Copy ``init``'s weights into ``model`` (same architecture); word embeddings go by word,
+    so a vocabulary that gained words keeps the known ones and the new ones their fresh init."""
+    if init.config != model.config:
+        raise TactbenchError("the --init prior has another architecture than this training "
+                             "run; start from scratch or pass a prior of the same config")
+    state = dict(init.state_dict())
+    old = state.pop("text.embed.weight")
+    rows = model.state_dict()["text.embed.weight"].clone()
+    index = {w: i for i, w in enumerate(init.vocab.tokens)}
+    for i, w in enumerate(model.vocab.tokens):
+        if w in index:
+            rows[i] = old[index[w]]
+    state["text.embed.weight"] = rows
+    model.load_state_dict(state)
+
+
 def _lr_factor(step: int, cfg: PriorTrainConfig) -> float:
     if step < cfg.warmup:
         return (step + 1) / cfg.warmup
@@ -148,19 +166,26 @@ def _lr_factor(step: int, cfg: PriorTrainConfig) -> float:
 
 
 def train_prior(data: PriorData, cfg: PriorTrainConfig, out: str | os.PathLike,
-                progress: Callable[[int, float], None] | None = None) -> dict[str, Any]:
-    """Train and write the EMA weights to ``out`` (resuming ``<out>.ckpt``); returns the log."""
+                progress: Callable[[int, float], None] | None = None,
+                init: PriorModel | None = None, init_name: str = "") -> dict[str, Any]:
+    """Train and write the EMA weights to ``out`` (resuming ``<out>.ckpt``); returns the log.
+
+    init: start from these weights (same config; ``init_name`` names them in the checkpoint
+    key and the log) instead of a fresh model."""
     out = Path(out)
     ckpt = out.with_name(out.name + ".ckpt")
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     model = PriorModel(cfg.model, data.vocabulary())
+    if init is not None:
+        warm_start(model, init)
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=0.0)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: _lr_factor(s, cfg))
-    key = repr((cfg, data.images.shape, CODE_VERSION))
+    key = repr((cfg, data.images.shape, CODE_VERSION, init_name if init is not None else None))
     g, rng = torch.Generator().manual_seed(cfg.seed), np.random.default_rng(cfg.seed)
-    log: dict[str, Any] = {"loss_curve_per_100_steps": [], "seconds": 0.0}
+    log: dict[str, Any] = {"loss_curve_per_100_steps": [], "seconds": 0.0,
+                           "init": init_name if init is not None else None}
     step, acc = 0, []
     if ckpt.is_file():
         state = torch.load(ckpt, map_location="cpu", weights_only=False)

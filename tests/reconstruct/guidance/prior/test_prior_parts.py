@@ -3,6 +3,8 @@ file, training loop, SDS backend and the training renders (no shipped weights ne
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -23,7 +25,12 @@ from reconstruct.guidance.prior import (
     to_prior_input,
 )
 from reconstruct.guidance.prior.data import render_normal_views, stage1_like_bound
-from reconstruct.guidance.prior.train import PriorData, PriorTrainConfig, train_prior
+from reconstruct.guidance.prior.train import (
+    PriorData,
+    PriorTrainConfig,
+    train_prior,
+    warm_start,
+)
 from reconstruct.guidance.sds import sds_weights
 from reconstruct.render import NeuSConfig, object_fov, orbit_cameras, render_normal_maps
 from tactbench.errors import TactbenchError
@@ -192,6 +199,27 @@ def test_training_loop_lowers_the_loss_resumes_and_is_seeded(tmp_path) -> None:
     a, b = load_prior(tmp_path / "a.pt"), load_prior(tmp_path / "b.pt")
     for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
         assert torch.equal(pa, pb)
+
+
+def test_warm_start_keeps_weights_and_maps_words_of_a_larger_vocabulary() -> None:
+    init = tiny_model(seed=1)
+    grown = Vocabulary.from_captions(["a mug", "a tall bottle with a cap", "an airplane",
+                                      "a squat teapot"])
+    fresh = PriorModel(TINY, grown)
+    blank = fresh.text.embed.weight.detach().clone()
+    warm_start(fresh, init)
+    old, new = init.state_dict(), fresh.state_dict()
+    assert all(torch.equal(old[k], new[k]) for k in old if k != "text.embed.weight")
+    idx = {w: i for i, w in enumerate(grown.tokens)}
+    for i, w in enumerate(VOCAB.tokens):
+        assert torch.equal(new["text.embed.weight"][idx[w]], old["text.embed.weight"][i])
+    assert torch.equal(new["text.embed.weight"][idx["teapot"]], blank[idx["teapot"]])
+    with torch.no_grad():  # known prompts embed exactly as before
+        torch.testing.assert_close(fresh.embed(["a tall mug", ""]), init.embed(["a tall mug", ""]),
+                                   rtol=0, atol=0)
+    other = PriorModel(dataclasses.replace(TINY, text_dim=8), grown)
+    with pytest.raises(TactbenchError, match="architecture"):
+        warm_start(other, init)
 
 
 def test_prior_commands_fail_with_one_line(tmp_path, capsys) -> None:
