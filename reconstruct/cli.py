@@ -84,6 +84,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
         "command": command,
         **({"init": _init_record(args.init)} if init else {}),
         "data": {"file": str(args.data), "md5": _md5(args.data),
+                 "command": f"tactbench prior render --out {Path(args.data).name} "
+                            f"--shapes {data.images.shape[1]} --views {data.images.shape[2]} "
+                            f"--resolution {data.images.shape[3]}",
                  "categories": list(data.categories),
                  "shapes_per_category": int(data.images.shape[1]),
                  "views_per_shape": int(data.images.shape[2]),

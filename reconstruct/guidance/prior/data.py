@@ -123,15 +123,16 @@ def render_shape_views(category: str, seed: int, config: PriorDataConfig,
     """(views, R, R, 3) uint8 renders of ``make_shape(category, seed)`` and its caption."""
     mesh = make_shape(category, seed)
     g = torch.Generator().manual_seed(int(rng.integers(2**62)))
-    images = []
+    cams = []
     for _ in range(config.views):  # one bound per view: the jitter varies within a shape
         bound = stage1_like_bound(mesh, rng, config.margin, config.margin_jitter,
                                   config.centre_jitter)
-        cams, k = orbit_cameras(bound, 1, g, size=config.resolution,
-                                fov_deg=object_fov(config.margin))
-        images.append(render_normal_views(mesh, cams.numpy(), k.numpy(), config.resolution,
-                                          config.supersample)[0])
-    return np.round(np.stack(images) * 255).astype(np.uint8), describe(category, seed)
+        cam, k = orbit_cameras(bound, 1, g, size=config.resolution,
+                               fov_deg=object_fov(config.margin))
+        cams.append(cam.numpy()[0])
+    images = render_normal_views(mesh, np.stack(cams), k.numpy(), config.resolution,
+                                 config.supersample)  # one ray-casting scene for all views
+    return np.round(images * 255).astype(np.uint8), describe(category, seed)
 
 
 def _render_category(category: str, config: PriorDataConfig,
