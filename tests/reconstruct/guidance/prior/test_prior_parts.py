@@ -229,6 +229,11 @@ def test_prior_commands_fail_with_one_line(tmp_path, capsys) -> None:
     assert main(["prior", "train", "--data", str(tmp_path / "junk.npz"), "--out",
                  str(tmp_path / "p.pt")]) == 2
     assert main(["prior", "sample", "a mug", "--weights", str(tmp_path / "none.pt")]) == 2
+    np.savez(tmp_path / "ok.npz", images=np.zeros((1, 2, 1, 16, 16, 3), np.uint8),
+             captions=np.array([["a mug", "a mug"]]), categories=np.array(["mug"]))
+    assert main(["prior", "train", "--data", str(tmp_path / "ok.npz"), "--init",
+                 str(tmp_path / "none.pt"), "--out", str(tmp_path / "p.pt")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and "not a prior training set" in err[0] and "not found" in err[1]
+    assert len(err) == 3 and "not a prior training set" in err[0] and "not found" in err[1]
+    assert "'" + str(tmp_path / "none.pt") + "' not found" in err[2]
     assert not (tmp_path / "p.pt").exists()
