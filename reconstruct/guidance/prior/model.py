@@ -90,7 +90,7 @@ def load_prior(path: str | os.PathLike | None = None) -> PriorModel:
     if not path.is_file():
         raise TactbenchError(
             f"prior weights '{path}' not found; train them with `tactbench prior train` "
-            "or pass --prior-weights FILE")
+            "or pass --set guidance.prior_weights=FILE")
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unreadable file is the same user error
