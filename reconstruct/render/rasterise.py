@@ -35,10 +35,9 @@ class Hits(NamedTuple):
     face: Tensor
 
 
-def vertex_normals(verts: Tensor, faces: Tensor, face_n: Tensor | None = None) -> Tensor:
-    """(V, 3) unit area-weighted vertex normals of a mesh with outward winding; ``face_n``:
-    its :func:`face_normals` where the caller has them already."""
-    face_n = face_normals(verts, faces) if face_n is None else face_n
+def vertex_normals(verts: Tensor, faces: Tensor) -> Tensor:
+    """(V, 3) unit area-weighted vertex normals of a mesh with outward winding."""
+    face_n = face_normals(verts, faces)
     out = torch.zeros_like(verts).index_add_(0, faces.reshape(-1), face_n.repeat_interleave(3, 0))
     return F.normalize(out, dim=1, eps=1e-20)
 

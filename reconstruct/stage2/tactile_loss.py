@@ -27,8 +27,7 @@ def stage2_terms(verts: Tensor, faces: Tensor, contact: RayBatch, free: RayBatch
     """The terms (depth, normal, surface, free, consistency) and what to log (hit fractions)
     of the mesh ``verts`` (V, 3) metres / ``faces`` (F, 3) against the sampled rays."""
     scene = mesh_scene(verts, faces)
-    face_n = face_normals(verts, faces)
-    vn = vertex_normals(verts, faces, face_n)
+    vn = vertex_normals(verts, faces)
     hits = rasterise(verts, faces, contact.origins, contact.directions, vn, scene)
     h = hits.hit
     near = closest_points(verts, faces, contact.point, scene)
@@ -37,7 +36,7 @@ def stage2_terms(verts: Tensor, faces: Tensor, contact: RayBatch, free: RayBatch
         "depth": depth_l1_loss(hits.t[h], contact.t_obs[h]) / radius,
         "normal": normal_l1_loss(hits.normal[h], contact.normal[h], normalize=False),
         "surface": (near - contact.point).norm(dim=1).mean() / radius,
-        "consistency": normal_consistency_loss(face_n, face_adjacency(faces)),
+        "consistency": normal_consistency_loss(face_normals(verts, faces), face_adjacency(faces)),
     }
     if len(free.origins):
         free_hits = rasterise(verts, faces, free.origins, free.directions, vn, scene)
