@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
 import math
 import os
 import time
@@ -158,6 +159,15 @@ def warm_start(model: PriorModel, init: PriorModel) -> None:
     model.load_state_dict(state)
 
 
+def weights_digest(model: torch.nn.Module) -> str:
+    """md5 of the model's state (names, shapes and values): which weights a run started from."""
+    h = hashlib.md5()
+    for name, value in model.state_dict().items():
+        h.update(f"{name}{tuple(value.shape)}".encode())
+        h.update(value.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
 def _lr_factor(step: int, cfg: PriorTrainConfig) -> float:
     if step < cfg.warmup:
         return (step + 1) / cfg.warmup
@@ -167,13 +177,18 @@ def _lr_factor(step: int, cfg: PriorTrainConfig) -> float:
 
 def train_prior(data: PriorData, cfg: PriorTrainConfig, out: str | os.PathLike,
                 progress: Callable[[int, float], None] | None = None,
-                init: PriorModel | None = None, init_name: str = "") -> dict[str, Any]:
+                init: PriorModel | None = None) -> dict[str, Any]:
     """Train and write the EMA weights to ``out`` (resuming ``<out>.ckpt``); returns the log.
 
-    init: start from these weights (same config; ``init_name`` names them in the checkpoint
-    key and the log) instead of a fresh model."""
+    init: start from these weights (same config) instead of a fresh model; their digest joins
+    the checkpoint key, so a checkpoint of another start is not resumed."""
     out = Path(out)
     ckpt = out.with_name(out.name + ".ckpt")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TactbenchError(f"cannot write the prior to '{out}' ({exc.strerror}); pass a "
+                             "writable --out") from None
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     model = PriorModel(cfg.model, data.vocabulary())
@@ -182,10 +197,10 @@ def train_prior(data: PriorData, cfg: PriorTrainConfig, out: str | os.PathLike,
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=0.0)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: _lr_factor(s, cfg))
-    key = repr((cfg, data.images.shape, CODE_VERSION, init_name if init is not None else None))
+    start = None if init is None else weights_digest(init)
+    key = repr((cfg, data.images.shape, CODE_VERSION, start))
     g, rng = torch.Generator().manual_seed(cfg.seed), np.random.default_rng(cfg.seed)
-    log: dict[str, Any] = {"loss_curve_per_100_steps": [], "seconds": 0.0,
-                           "init": init_name if init is not None else None}
+    log: dict[str, Any] = {"loss_curve_per_100_steps": [], "seconds": 0.0, "init": start}
     step, acc = 0, []
     if ckpt.is_file():
         state = torch.load(ckpt, map_location="cpu", weights_only=False)

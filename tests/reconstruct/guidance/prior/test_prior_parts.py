@@ -30,6 +30,7 @@ from reconstruct.guidance.prior.train import (
     PriorTrainConfig,
     train_prior,
     warm_start,
+    weights_digest,
 )
 from reconstruct.guidance.sds import sds_weights
 from reconstruct.render import NeuSConfig, object_fov, orbit_cameras, render_normal_maps
@@ -199,6 +200,12 @@ def test_training_loop_lowers_the_loss_resumes_and_is_seeded(tmp_path) -> None:
     a, b = load_prior(tmp_path / "a.pt"), load_prior(tmp_path / "b.pt")
     for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
         assert torch.equal(pa, pb)
+    # a warm start from the trained weights begins where they ended and records them
+    short = dataclasses.replace(cfg, steps=20, warmup=2, lr=2e-4)
+    warm = train_prior(data, short, tmp_path / "c.pt", init=a)
+    cold = train_prior(data, short, tmp_path / "d.pt")
+    assert warm["init"] == weights_digest(a) and cold["init"] is None
+    assert warm["val_loss"]["class"] < 0.8 * cold["val_loss"]["class"]
 
 
 def test_warm_start_keeps_weights_and_maps_words_of_a_larger_vocabulary() -> None:
@@ -233,7 +240,10 @@ def test_prior_commands_fail_with_one_line(tmp_path, capsys) -> None:
              captions=np.array([["a mug", "a mug"]]), categories=np.array(["mug"]))
     assert main(["prior", "train", "--data", str(tmp_path / "ok.npz"), "--init",
                  str(tmp_path / "none.pt"), "--out", str(tmp_path / "p.pt")]) == 2
+    assert main(["prior", "train", "--data", str(tmp_path / "ok.npz"), "--out",
+                 str(tmp_path / "ok.npz" / "p.pt")]) == 2  # a folder that cannot exist
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 3 and "not a prior training set" in err[0] and "not found" in err[1]
+    assert len(err) == 4 and "not a prior training set" in err[0] and "not found" in err[1]
     assert "'" + str(tmp_path / "none.pt") + "' not found" in err[2]
+    assert "cannot write the prior" in err[3] and "--out" in err[3]
     assert not (tmp_path / "p.pt").exists()
