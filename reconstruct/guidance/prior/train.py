@@ -175,6 +175,20 @@ def _lr_factor(step: int, cfg: PriorTrainConfig) -> float:
     return cfg.lr_final + (1 - cfg.lr_final) * 0.5 * (1 + math.cos(math.pi * p))
 
 
+def _make_folder(out: Path) -> None:
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TactbenchError(f"cannot write the prior to '{out}' ({exc.strerror}); pass a "
+                             "writable --out") from None
+
+
+def _save_atomically(state: dict[str, Any], path: Path) -> None:
+    tmp = path.with_name(path.name + ".partial")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
 def train_prior(data: PriorData, cfg: PriorTrainConfig, out: str | os.PathLike,
                 progress: Callable[[int, float], None] | None = None,
                 init: PriorModel | None = None) -> dict[str, Any]:
@@ -184,11 +198,7 @@ def train_prior(data: PriorData, cfg: PriorTrainConfig, out: str | os.PathLike,
     the checkpoint key, so a checkpoint of another start is not resumed."""
     out = Path(out)
     ckpt = out.with_name(out.name + ".ckpt")
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise TactbenchError(f"cannot write the prior to '{out}' ({exc.strerror}); pass a "
-                             "writable --out") from None
+    _make_folder(out)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     model = PriorModel(cfg.model, data.vocabulary())
@@ -247,9 +257,7 @@ def train_prior(data: PriorData, cfg: PriorTrainConfig, out: str | os.PathLike,
             state = {"key": key, "model": model.state_dict(), "ema": ema.state_dict(),
                      "opt": opt.state_dict(), "sched": sched.state_dict(), "g": g.get_state(),
                      "rng": rng.bit_generator.state, "step": step, "log": log, "acc": acc}
-            tmp = ckpt.with_name(ckpt.name + ".partial")
-            torch.save(state, tmp)
-            os.replace(tmp, ckpt)
+            _save_atomically(state, ckpt)
     ema.eval()
     val = slice(n_shape - cfg.val_shapes, n_shape) if cfg.val_shapes else slice(0, n_shape)
     log.update(steps=cfg.steps, final_loss=log["loss_curve_per_100_steps"][-1],
