@@ -58,7 +58,9 @@ class Stage2Config:
     in pixels (the guidance area-averages them to its own resolution: 64 is the embedded
     prior's 32 supersampled 2x2, like its training renders; 0 views: no guidance); grad_ratio:
     cap on the SDS gradient norm against the tactile one (0: none); weights:
-    :class:`Stage2Weights`; log_every: history interval.
+    :class:`Stage2Weights`; log_every: history interval; keep_parts: the result keeps the
+    connected parts with at least this fraction of the largest part's faces (1: the largest
+    alone; 0: all; a thin part that came loose, like a guitar's neck, needs ~0.01).
     """
 
     steps: int = 60
@@ -79,6 +81,7 @@ class Stage2Config:
     grad_ratio: float = 0.3
     weights: Stage2Weights = Stage2Weights()
     log_every: int = 10
+    keep_parts: float = 1.0
 
     def __post_init__(self) -> None:
         ok = (self.steps >= 0 and self.resolution >= 8 and self.band >= 0.5
@@ -86,13 +89,14 @@ class Stage2Config:
               and self.touches >= 1 and self.contact_rays >= 1 and self.free_rays >= 0
               and min(self.free_clearance, self.ray_start) >= 0 and self.views >= 0
               and 0 <= self.anchor_range[0] <= self.anchor_range[1]
-              and self.view_size >= 8 and self.grad_ratio >= 0 and self.log_every >= 1)
+              and self.view_size >= 8 and self.grad_ratio >= 0 and self.log_every >= 1
+              and 0 <= self.keep_parts <= 1)
         if not ok:
             raise TactbenchError(
                 "bad stage-2 settings: need steps >= 0, resolution >= 8, band >= 0.5, "
                 "0 <= deform < 0.5, learning rates >= 0, touches >= 1, contact_rays >= 1, "
                 "free_rays >= 0, views >= 0, view_size >= 8, grad_ratio >= 0, "
-                "0 <= anchor_range near <= far")
+                "0 <= anchor_range near <= far, 0 <= keep_parts <= 1")
 
     @classmethod
     def profiles(cls) -> dict[str, Stage2Config]:

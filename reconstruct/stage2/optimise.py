@@ -14,7 +14,8 @@
    loss of rasterised orbit normal maps, its gradient capped against the tactile one as in
    stage 1; then one Adam step.
 
-The result is the final marching-tets surface (its largest connected part), world metres.
+The result is the final marching-tets surface (its largest connected part, or every part above
+``keep_parts`` of it), world metres.
 Every random draw comes from one generator seeded by ``seed``.
 """
 
@@ -165,7 +166,7 @@ def refine(obs: TactileObservations, sdf_fn: Any, bound: SceneBound, config: Sta
     with torch.no_grad():
         verts, faces = model.surface()
     mesh = trimesh.Trimesh(verts.numpy(), faces.numpy(), process=False)
-    mesh = keep_components(mesh, 1.0)
+    mesh = keep_components(mesh, config.keep_parts)
     record = {"seconds": round(time.perf_counter() - t0, 2), "seconds_init": round(t_init, 2),
               "tets": len(model.tets), "vertices": len(model.rest), "steps": config.steps,
               "history": history}

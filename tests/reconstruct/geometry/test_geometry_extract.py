@@ -120,3 +120,16 @@ def test_near_sampling_gives_the_full_grid_mesh(res):
         a = mesh_volume(full, CENTRE - 0.1, step, level)
         b = mesh_volume(near, CENTRE - 0.1, step, level)
         assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
+
+
+def test_keep_components_keeps_parts_above_a_fraction_of_the_largest():
+    import trimesh
+
+    from reconstruct.geometry.extract import keep_components
+
+    big = trimesh.creation.icosphere(3)  # 1280 faces
+    mid = trimesh.creation.icosphere(2).apply_translation([3.0, 0, 0])  # 320 faces (25 %)
+    speck = trimesh.creation.icosphere(0).apply_translation([-3.0, 0, 0])  # 20 faces (1.6 %)
+    mesh = trimesh.util.concatenate([speck, big, mid])
+    faces = {f: len(keep_components(mesh, f).faces) for f in (1.0, 0.25, 0.01, 0.0)}
+    assert faces == {1.0: 1280, 0.25: 1600, 0.01: 1620, 0.0: 1620}

@@ -78,7 +78,8 @@ def test_lost_surface_is_one_error(obs):
 
 
 @pytest.mark.parametrize("bad", [{"steps": -1}, {"resolution": 4}, {"deform": 0.5},
-                                 {"band": 0.2}, {"view_size": 4}])
+                                 {"band": 0.2}, {"view_size": 4}, {"keep_parts": 1.5},
+                                 {"keep_parts": -0.1}])
 def test_bad_settings(bad):
     with pytest.raises(TactbenchError, match="stage-2 settings"):
         Stage2Config(**bad)
