@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -11,25 +10,27 @@ import trimesh
 
 from tactbench.eval import tables
 from tactbench.eval.metrics import METRIC_NAMES, normalisation, to_normalised
-from tactbench.eval.runner import result_column
+from tactbench.eval.runner import read_result, result_column
 from tactbench.outputs import atomic_write
 
 if TYPE_CHECKING:  # pragma: no cover
     from tactbench.eval.figures import View
 
-def finished_emd(results: Path, column: str, touches: str) -> dict[str, tuple[str, float]]:
-    """object id -> (category, EMD) of the finished results of one column
-    (``<results>/<column>/t<touches>/*.json`` with status ok)."""
-    out = {}
-    for f in sorted((Path(results) / column / f"t{touches}").glob("*.json")):
-        r = json.loads(f.read_text())
-        if r["status"] == "ok":
-            out[r["object_id"]] = (r["category"], float(r["metrics"]["emd"]))
-    return out
-
 
 FRAME_COLUMNS = ("object_id", "category", "method", "touches", "profile", "status", "failure",
                  *METRIC_NAMES, "runtime_s")
+
+
+def finished_emd(results: Path, column: str, touches: str) -> dict[str, tuple[str, float]]:
+    """object id -> (category, EMD) of the finished results of one column
+    (``<results>/<column>/t<touches>/*.json`` with status ok; unreadable files are unfinished,
+    as for :func:`~tactbench.eval.runner.read_result`)."""
+    out = {}
+    for f in sorted((Path(results) / column / f"t{touches}").glob("*.json")):
+        r = read_result(f)
+        if r is not None and r.get("status") == "ok":
+            out[r["object_id"]] = (r["category"], float(r["metrics"]["emd"]))
+    return out
 
 
 def results_frame(results: list[dict[str, Any]]) -> pd.DataFrame:
