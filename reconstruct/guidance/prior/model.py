@@ -79,8 +79,13 @@ def save_prior(model: PriorModel, path: str | os.PathLike, extra: dict | None = 
             "vocab": list(model.vocab.tokens),
             "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
             **(extra or {})}
+    save_atomically(blob, path)
+
+
+def save_atomically(obj: Any, path: Path) -> None:
+    """``torch.save`` to ``<path>.partial``, then renamed into place (never half a file)."""
     tmp = path.with_name(path.name + ".partial")
-    torch.save(blob, tmp)
+    torch.save(obj, tmp)
     os.replace(tmp, path)
 
 

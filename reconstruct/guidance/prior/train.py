@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from reconstruct.guidance.prior.diffusion import denoising_loss
-from reconstruct.guidance.prior.model import PriorConfig, PriorModel, save_prior
+from reconstruct.guidance.prior.model import PriorConfig, PriorModel, save_atomically, save_prior
 from reconstruct.guidance.prior.text import Vocabulary
 from tactbench.errors import TactbenchError
 from tactbench.shapes import PRIOR_PROMPTS
@@ -183,12 +183,6 @@ def _make_folder(out: Path) -> None:
                              "writable --out") from None
 
 
-def _save_atomically(state: dict[str, Any], path: Path) -> None:
-    tmp = path.with_name(path.name + ".partial")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
-
-
 def train_prior(data: PriorData, cfg: PriorTrainConfig, out: str | os.PathLike,
                 progress: Callable[[int, float], None] | None = None,
                 init: PriorModel | None = None) -> dict[str, Any]:
@@ -257,7 +251,7 @@ def train_prior(data: PriorData, cfg: PriorTrainConfig, out: str | os.PathLike,
             state = {"key": key, "model": model.state_dict(), "ema": ema.state_dict(),
                      "opt": opt.state_dict(), "sched": sched.state_dict(), "g": g.get_state(),
                      "rng": rng.bit_generator.state, "step": step, "log": log, "acc": acc}
-            _save_atomically(state, ckpt)
+            save_atomically(state, ckpt)
     ema.eval()
     val = slice(n_shape - cfg.val_shapes, n_shape) if cfg.val_shapes else slice(0, n_shape)
     log.update(steps=cfg.steps, final_loss=log["loss_curve_per_100_steps"][-1],
