@@ -83,9 +83,9 @@ def sample_grid_near(
     the evaluations.
     """
     res = int(resolution)
-    axes = _grid_axes(bound, res, chunk)
     if res < 5:
         return sample_grid(sdf_fn, bound, res, chunk)
+    axes = _grid_axes(bound, res, chunk)
     ci = np.unique(np.r_[np.arange(0, res, 2), res - 1])  # coarse vertex indices per axis
     cidx = np.stack(np.meshgrid(ci, ci, ci, indexing="ij"), -1).reshape(-1, 3)
     nc = len(ci)
