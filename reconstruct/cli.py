@@ -67,17 +67,18 @@ def _cmd_train(args: argparse.Namespace) -> int:
     cfg = PriorTrainConfig(steps=args.steps, batch=args.batch, lr=args.lr, threads=args.threads,
                            seed=args.seed)
     out = Path(args.out) if args.out else default_weights()
-    bars: list[tqdm] = []  # made at the first step: an error before it prints one line only
+    bar = None  # made at the first step: an error before it prints one line only
 
     def progress(step: int, loss: float) -> None:
-        if not bars:
-            bars.append(tqdm(total=cfg.steps, desc="prior", unit="step", disable=args.quiet))
-        bars[0].n = step
-        bars[0].set_postfix(loss=f"{loss:.4f}", refresh=False)
-        bars[0].refresh()
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=cfg.steps, desc="prior", unit="step", disable=args.quiet)
+        bar.n = step
+        bar.set_postfix(loss=f"{loss:.4f}", refresh=False)
+        bar.refresh()
 
     log = train_prior(data, cfg, out, progress, init)
-    for bar in bars:
+    if bar is not None:
         bar.close()
     command = (f"tactbench prior train --data {Path(args.data).name} --steps {cfg.steps} "
                f"--batch {cfg.batch} --lr {cfg.lr:g} --threads {cfg.threads} --seed {cfg.seed}"
