@@ -60,7 +60,8 @@ class Stage2Config:
     cap on the SDS gradient norm against the tactile one (0: none); weights:
     :class:`Stage2Weights`; log_every: history interval; keep_parts: the result keeps the
     connected parts with at least this fraction of the largest part's faces (1: the largest
-    alone; 0: all; a thin part that came loose, like a guitar's neck, needs ~0.01).
+    alone; 0: all; 0.01 keeps a thin part that came loose, like a guitar's neck, and drops
+    specks).
     """
 
     steps: int = 60
@@ -81,7 +82,7 @@ class Stage2Config:
     grad_ratio: float = 0.3
     weights: Stage2Weights = Stage2Weights()
     log_every: int = 10
-    keep_parts: float = 1.0
+    keep_parts: float = 0.01
 
     def __post_init__(self) -> None:
         ok = (self.steps >= 0 and self.resolution >= 8 and self.band >= 0.5
