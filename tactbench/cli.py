@@ -221,7 +221,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"tactbench {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_generate(sub)
+    _add_inspect(sub)
+    _add_calibrate(sub)
+    _add_records(sub)
+    add_eval_commands(sub)
+    add_plugin_commands(sub)
+    _add_demo(sub)
+    return parser
 
+
+def _add_generate(sub: argparse._SubParsersAction) -> None:
+    """``generate``: simulate touches on meshes."""
     gen = sub.add_parser("generate", help="simulate touches on meshes and write an HDF5 dataset")
     gen.add_argument("--shapes", default="ci",
                      help="ci | bench-v1 | open-v1 | ci-open | comma list of categories | "
@@ -254,6 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(func=_cmd_generate)
 
+
+def _add_inspect(sub: argparse._SubParsersAction) -> None:
+    """``info`` and ``show``: look at a dataset."""
     info = sub.add_parser("info", help="table of the objects and touches in a dataset")
     info.add_argument("file")
     info.set_defaults(func=_cmd_info)
@@ -268,6 +282,9 @@ def build_parser() -> argparse.ArgumentParser:
                       "beside the true contact depth and mask")
     show.set_defaults(func=_cmd_show)
 
+
+def _add_calibrate(sub: argparse._SubParsersAction) -> None:
+    """``calibrate``: fit an optical lookup table."""
     cal = sub.add_parser("calibrate", help="fit an optical lookup table from ball presses")
     cal.add_argument("images", nargs="*", help="ball-press images (PNG/JPG)")
     cal.add_argument("--background", default=None, help="no-contact image")
@@ -285,6 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="lookup table for synthetic --presses-out (default: the shipped one)")
     cal.set_defaults(func=_cmd_calibrate)
 
+
+def _add_records(sub: argparse._SubParsersAction) -> None:
+    """``import-record`` and ``export-record``: TouchAnything record folders."""
     imp = sub.add_parser("import-record",
                          help="convert a TouchAnything record folder into an HDF5 dataset")
     imp.add_argument("dir", help="record folder (meta_data.json, *_depth.npy, ...)")
@@ -313,8 +333,9 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--touches", type=int, default=None, help="first K touches (default: all)")
     exp.set_defaults(func=_cmd_export_record)
 
-    add_eval_commands(sub)
-    add_plugin_commands(sub)
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    """``demo``: the README's main command."""
     demo = sub.add_parser(
         "demo", help="simulate the ci set, reconstruct it with touchanything and the baselines, "
         "print the EMD table and write the figure (~15 min on 2 cores)")
@@ -323,7 +344,6 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--methods", default=DEMO_METHODS, help="comma-separated methods")
     demo.add_argument("--quiet", action="store_true", help="no per-object progress lines")
     demo.set_defaults(func=_cmd_demo)
-    return parser
 
 
 COMMANDS_GROUP = "tactbench.commands"
