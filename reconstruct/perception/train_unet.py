@@ -12,7 +12,6 @@ uninterrupted one. A checkpoint is written every ``checkpoint_every`` steps.
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -22,6 +21,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F  # noqa: N812
 
+from reconstruct.files import written_atomically
 from reconstruct.perception.camera import gel_view
 from reconstruct.perception.unet import TactileUNet, UNetConfig, input_channels
 from reconstruct.virtual_camera import VirtualCamera
@@ -150,9 +150,8 @@ def unet_losses(out: torch.Tensor, height: torch.Tensor, normal: torch.Tensor,
 
 
 def _save(path: Path, payload: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    with written_atomically(path) as tmp:
+        torch.save(payload, tmp)
 
 
 def train_unet(data: TouchImages, config: UNetTrainConfig, checkpoint: Path,

@@ -26,6 +26,7 @@ import open3d as o3d
 import torch
 import trimesh
 
+from reconstruct.files import written_atomically
 from reconstruct.render.rays import object_fov, orbit_cameras, pinhole_rays
 from tactbench.errors import TactbenchError
 from tactbench.shapes import PRIOR_CATEGORIES, describe, make_shape, train_seeds
@@ -173,16 +174,14 @@ def render_training_set(config: PriorDataConfig, out: str | os.PathLike,
             data = None
         if data is None:
             data = _render_category(cat, config, progress)
-            tmp = part.with_name(part.name + ".partial.npz")
-            np.savez(tmp, key=np.array(key), **data)
-            os.replace(tmp, part)
+            with written_atomically(part, ".npz") as tmp:
+                np.savez(tmp, key=np.array(key), **data)
         elif progress is not None:
             progress(f"{cat}: reused {part}")
         for k in merged:
             merged[k].append(data[k])
-    tmp = out.with_name(out.name + ".partial.npz")
-    np.savez(tmp, images=np.stack(merged["images"]), captions=np.stack(merged["captions"]),
-             seeds=np.stack(merged["seeds"]), categories=np.array(config.categories),
-             config=np.array(key))
-    os.replace(tmp, out)
+    with written_atomically(out, ".npz") as tmp:
+        np.savez(tmp, images=np.stack(merged["images"]), captions=np.stack(merged["captions"]),
+                 seeds=np.stack(merged["seeds"]), categories=np.array(config.categories),
+                 config=np.array(key))
     return out

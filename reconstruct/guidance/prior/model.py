@@ -17,6 +17,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from reconstruct.files import written_atomically
 from reconstruct.guidance.prior.diffusion import linear_alphas_cumprod
 from reconstruct.guidance.prior.text import MAX_WORDS, TextEncoder, Vocabulary
 from reconstruct.guidance.prior.unet import UNet, UNetConfig
@@ -83,10 +84,9 @@ def save_prior(model: PriorModel, path: str | os.PathLike, extra: dict | None = 
 
 
 def save_atomically(obj: Any, path: Path) -> None:
-    """``torch.save`` to ``<path>.partial``, then renamed into place (never half a file)."""
-    tmp = path.with_name(path.name + ".partial")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    """``torch.save`` to a temporary file, then renamed into place (never half a file)."""
+    with written_atomically(path) as tmp:
+        torch.save(obj, tmp)
 
 
 def load_prior(path: str | os.PathLike | None = None) -> PriorModel:

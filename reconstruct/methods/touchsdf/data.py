@@ -16,6 +16,7 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
+from reconstruct.files import written_atomically
 from reconstruct.geometry.surface import sample_triangles
 from reconstruct.methods.touchsdf.config import CODE_VERSION, SampleConfig
 from tactbench.errors import TactbenchError
@@ -93,10 +94,8 @@ def cached_samples(
             pass  # a broken cache file is simply recomputed
     pts, sdf = sample_sdf(make_shape(category, shape_seed), config,
                           shape_rng_seed(category, shape_seed))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
-    np.savez(tmp, points=pts, sdf=sdf)
-    os.replace(tmp, path)
+    with written_atomically(path, ".npz") as tmp:
+        np.savez(tmp, points=pts, sdf=sdf)
     return pts, sdf
 
 

@@ -8,7 +8,6 @@ input [z, x] is re-concatenated at ``skip_layer``; a linear output layer.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn.utils.parametrizations import weight_norm
 
+from reconstruct.files import written_atomically
 from reconstruct.methods.touchsdf.config import DecoderConfig
 from tactbench.assets import assets_dir
 from tactbench.errors import TactbenchError
@@ -111,10 +111,8 @@ def save_model(path: Path, decoder: Decoder, codes: np.ndarray, seeds: list[int]
     arrays["codes"] = np.asarray(codes, dtype=np.float32).astype(dtype)
     arrays["seeds"] = np.asarray(seeds, dtype=np.int64)
     arrays["decoder_config"] = np.array(json.dumps(decoder.config.__dict__))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
+    with written_atomically(path, ".npz") as tmp:
+        np.savez_compressed(tmp, **arrays)
 
 
 def load_model(category: str, folder: Path | None = None) -> TrainedModel:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from reconstruct.files import written_atomically
 from reconstruct.methods.touchsdf.config import ALL_MODEL, CODE_VERSION, TrainConfig
 from reconstruct.methods.touchsdf.data import category_samples, training_seeds
 from reconstruct.methods.touchsdf.mesh import decode_mesh, emd_meshes
@@ -178,9 +178,8 @@ def _update_manifest(out_dir: Path, entry: dict[str, Any]) -> None:
     manifest.setdefault("categories", {})[entry["category"]] = entry
     manifest["command"] = "tactbench baseline train touchsdf"
     manifest["files"] = sorted(f"{c}.npz" for c in manifest["categories"])
-    tmp = path.with_name(f".manifest.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    with written_atomically(path) as tmp:
+        tmp.write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
 
 
 def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
