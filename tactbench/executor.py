@@ -32,11 +32,15 @@ EXECUTORS = ("local", "ray")
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                "NUMEXPR_NUM_THREADS")
 CPU_PATHS = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2",
-             "FBGEMM_ENABLE_INSTRUCTIONS": "AVX2"}
-"""The code paths torch's kernels, MKL, oneDNN and FBGEMM (torch's ``embedding_bag``, the hash
-grid's lookup) take on a CPU with AVX2: the same on an AVX2 and an AVX-512 machine (measured,
-docs/reproducibility.md: switching one library's path on one machine moved an object's
-tactile-only or touchsdf EMD by up to 8 %)."""
+             "FBGEMM_ENABLE_INSTRUCTIONS": "AVX2",
+             "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"}
+"""The code paths torch's kernels, MKL, oneDNN, FBGEMM (torch's ``embedding_bag``, the hash
+grid's lookup) and numpy's SIMD loops (numpy >= 2.4's names of its AVX-512 targets) take on a
+CPU with AVX2: the same on an AVX2 and an AVX-512 machine (measured, docs/reproducibility.md:
+switching one library's path on one machine moved an object's tactile-only or touchsdf EMD by
+up to 8 %)."""
+NUMPY_NAMES = (2, 4)
+"""The first numpy whose dispatch targets have the names above (older ones keep their own)."""
 
 
 @dataclass(frozen=True)
@@ -91,9 +95,23 @@ def pin_cpu_paths() -> dict[str, str]:
     what is in effect."""
     if not _has_avx2():
         return {}
-    for var, value in CPU_PATHS.items():
+    paths = dict(CPU_PATHS)
+    if _numpy_version() < NUMPY_NAMES:
+        del paths["NPY_DISABLE_CPU_FEATURES"]
+    for var, value in paths.items():
         os.environ.setdefault(var, value)
-    return {var: os.environ[var] for var in CPU_PATHS}
+    return {var: os.environ[var] for var in paths}
+
+
+def _numpy_version() -> tuple[int, int]:
+    """(major, minor) of the installed numpy, read without importing it (importing would fix
+    its code paths before they are pinned)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return tuple(int(p) for p in version("numpy").split(".")[:2])  # type: ignore[return-value]
+    except (PackageNotFoundError, ValueError):
+        return (0, 0)
 
 
 def _has_avx2() -> bool:
