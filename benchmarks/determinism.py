@@ -26,6 +26,10 @@ where the machines diverge.
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import json
 import os
@@ -122,9 +126,6 @@ def main() -> None:
     args = parser.parse_args()
     objects = args.objects.split(",")
     if args.save:
-        from tactbench.executor import pin_cpu_paths
-
-        pin_cpu_paths()  # as the CLI does (a variant's own setting is kept)
         np.savez(args.save, **{f"{o}/{k}": v for o in objects
                                for k, v in _stage_arrays(o, args.touches).items()})
         return

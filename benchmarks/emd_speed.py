@@ -13,6 +13,10 @@ the median over all pairs. Prints one line per pair and a summary; exit status i
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import statistics
 import time

@@ -11,6 +11,10 @@ their ratio (the target: Ray within 10 % of local processes with the same number
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import tempfile
 import time

@@ -13,6 +13,10 @@ EMD upright against on its side. Columns with no result yet print as n/a.
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import csv
 from pathlib import Path

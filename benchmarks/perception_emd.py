@@ -14,6 +14,10 @@ Columns with no result yet (an unfinished run) print as n/a.
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 from pathlib import Path
 

@@ -9,6 +9,10 @@ batch. Run it on a quiet core: the figure is what one core gives.
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import tempfile
 import time

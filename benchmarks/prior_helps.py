@@ -16,6 +16,10 @@ itself adds, apart from the longer fit and stage 2.
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 from pathlib import Path
 

@@ -19,6 +19,10 @@ SDS is there to remove (lumps, missing parts).
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 
 import torch

@@ -13,6 +13,10 @@ Prompts: ``incorrect`` "an airplane" (a category the prior knows but the objects
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor

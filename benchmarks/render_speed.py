@@ -18,6 +18,10 @@ Target (issue 4): normal maps of 4 views at 64x64 well under 1 s.
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import statistics
 import time

@@ -8,6 +8,10 @@ Targets (issue "Simulator"): optics <= 3 ms per 240x320 frame; the whole per-tou
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import tempfile
 import time

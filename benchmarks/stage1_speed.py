@@ -22,6 +22,10 @@ torch thread, on a quiet core. State the machine's load with the numbers.
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import dataclasses
 import os

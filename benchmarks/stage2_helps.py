@@ -16,6 +16,10 @@ Also writes ``stage2.png``: ground truth, stage 1 and stage 2 of one object per 
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import json
 from pathlib import Path

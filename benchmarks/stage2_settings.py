@@ -24,18 +24,18 @@ from typing import Any
 
 from tactbench.executor import pin_cpu_paths
 
-pin_cpu_paths()  # before torch is imported, as the CLI does
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import torch
 
-from reconstruct.stage1 import Guided, run_stage1  # noqa: E402
-from reconstruct.stage2 import run_stage2  # noqa: E402
-from tactbench.dataset import open_dataset  # noqa: E402
-from tactbench.eval import registry  # noqa: E402
-from tactbench.eval.metrics import MetricConfig, evaluate_mesh  # noqa: E402
-from tactbench.outputs import atomic_write  # noqa: E402
-from tactbench.seeding import object_seed  # noqa: E402
+from reconstruct.stage1 import Guided, run_stage1
+from reconstruct.stage2 import run_stage2
+from tactbench.dataset import open_dataset
+from tactbench.eval import registry
+from tactbench.eval.metrics import MetricConfig, evaluate_mesh
+from tactbench.outputs import atomic_write
+from tactbench.seeding import object_seed
 
 METHOD = "touchanything"
 

@@ -17,6 +17,10 @@ most 60 s per object on one core; state the machine's load with the numbers.
 
 from __future__ import annotations
 
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
 import argparse
 import os
 import sys
