@@ -257,15 +257,16 @@ def _section_weights(u: Tensor) -> Tensor:
     return alpha * torch.exp(log_t.clamp(min=-2 * _U_MAX))
 
 
-def _ray_normals(field: SDFLike, nrm: Tensor | None, w: Tensor, frac: Tensor, t_rep: Tensor,
-                 centre: Tensor, origins: Tensor, dirs: Tensor) -> Tensor:
+def _ray_normals(field: SDFLike, nrm: Tensor | None, w: Tensor, w_sum: Tensor, frac: Tensor,
+                 t_rep: Tensor, centre: Tensor, origins: Tensor, dirs: Tensor) -> Tensor:
     """(M,3) world normal of each sampled ray, not unit: sum_i w_i n_i of the sections'
-    interpolated normals where ``nrm`` (M,S+1,3) is given ("composite"), else opacity x the
-    normal at the expected point (``centre`` (M,) where the ray has no weight; "surface")."""
+    interpolated normals where ``nrm`` (M,S+1,3) is given ("composite"), else opacity
+    ``w_sum`` (M,) x the normal at the expected point (``centre`` (M,) where the ray has no
+    weight; "surface"). ``w_sum`` is the caller's tensor, not recomputed: a second sum would
+    change the order in which the backward pass adds up ``w``'s gradients, hence the fit."""
     if nrm is not None:
         n_rep = nrm[:, :-1] + frac[..., None] * (nrm[:, 1:] - nrm[:, :-1])
         return (w[..., None] * n_rep).sum(1)
-    w_sum = w.sum(1)
     t_mean = torch.where(w_sum > 1e-6, (w * t_rep).sum(1) / w_sum.clamp(min=1e-6), centre)
     _, n_s = field.sdf_and_normal(origins + t_mean[:, None] * dirs)
     return w_sum[:, None] * n_s.reshape(len(w), 3)
@@ -325,7 +326,7 @@ def render_rays(
     frac = _section_fraction(u[:, :-1], u[:, 1:])
     t_rep = t_edges[:, :-1] + frac * (t_edges[:, 1:] - t_edges[:, :-1])
     w_sum = w.sum(1)
-    n_sub = _ray_normals(field, nrm, w, frac, t_rep, c, origins, dirs)
+    n_sub = _ray_normals(field, nrm, w, w_sum, frac, t_rep, c, origins, dirs)
     t_hit = _refine_hits(t_hit, idx, t_edges, f.detach())
     depth = torch.zeros(n).index_copy(0, idx, (w * t_rep).sum(1))
     opacity = torch.zeros(n).index_copy(0, idx, w_sum)
