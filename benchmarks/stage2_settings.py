@@ -29,6 +29,7 @@ pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
 import numpy as np
 import torch
 
+from reconstruct.files import written_atomically
 from reconstruct.stage1 import Guided, run_stage1
 from reconstruct.stage2 import run_stage2
 from tactbench.dataset import open_dataset
@@ -62,9 +63,8 @@ def stage1_fit(method: Any, config: Any, data: str, oid: str, touches: int, cach
         mesh, fit = torch.load(cache, weights_only=False)
     else:
         mesh, fit = run_stage1(obs, config.stage1, seed, guided)
-        partial = cache.with_suffix(".partial")
-        torch.save((mesh, fit), partial)
-        partial.replace(cache)
+        with written_atomically(cache) as tmp:
+            torch.save((mesh, fit), tmp)
     return obs, guided, mesh, fit, rec.mesh_world(), seed
 
 
@@ -73,7 +73,6 @@ def run_object(task: tuple[str, str, int, str, dict]) -> dict:
     data, oid, touches, out, variants = task
     method = registry.load_method(METHOD)
     base = registry.resolve_config(METHOD, method, "cpu-fast")
-    (Path(out) / "fits").mkdir(parents=True, exist_ok=True)
     obs, guided, s1, fit, gt, seed = stage1_fit(method, base, data, oid, touches,
                                                Path(out) / "fits" / f"{oid}.t{touches}.pt")
     metric = MetricConfig()
