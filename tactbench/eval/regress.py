@@ -11,10 +11,7 @@ Reference file (JSON, written only by ``tactbench regress --update`` from a real
 
 Tolerance rule (lower is better for EMD/Chamfer; F-score is mirrored): a result REGRESSED when
 ``new > ref + max(relative * |ref|, absolute)``; it is "improved" (passes, but says the reference
-could be updated) when ``new < ref - max(relative * |ref|, absolute)``. ``tolerance["methods"]``
-(optional, kept by ``--update``) gives a method its own margins, e.g. ``{"touchanything":
-{"relative": 0.15}}``; it covers that method's columns under every perception
-(``touchanything@unet``). Any reference entry that
+could be updated) when ``new < ref - max(relative * |ref|, absolute)``. Any reference entry that
 has no result (MISSING) or whose object failed (FAILED), and any result without a reference entry
 (NEW), also fails the check. A result computed on other data than the reference's (its content
 digest, ``tactbench.dataset.digest``, differs) is DIFFERENT-DATA: its own failure, since
@@ -39,8 +36,7 @@ from tactbench.outputs import atomic_write
 REFERENCE_SCHEMA = 1
 DEFAULT_TOLERANCE = {"relative": 0.05, "absolute": 0.002}
 RULE = ("fail when new > ref + max(relative * |ref|, absolute) (mirrored for higher-is-better "
-        "metrics; tolerance.methods may give a method its own margins), or when an object is "
-        "missing, failed, or not in the reference")
+        "metrics), or when an object is missing, failed, or not in the reference")
 DIFFERENT = "DIFFERENT-DATA"
 FAILING = ("REGRESSED", "MISSING", "FAILED", "NEW", DIFFERENT)
 
@@ -84,7 +80,7 @@ def load_reference(path: Path) -> dict[str, Any]:
     ok = (isinstance(ref, dict) and ref.get("schema") == REFERENCE_SCHEMA
           and isinstance(ref.get("entries"), dict) and ref.get("metric") in METRICS
           and all(isinstance(v, dict) for v in ref["entries"].values())
-          and isinstance(ref.get("digests", {}), dict) and _tolerance_ok(ref.get("tolerance", {})))
+          and isinstance(ref.get("digests", {}), dict))
     if not ok:
         raise TactbenchError(f"reference {path} is not a schema-{REFERENCE_SCHEMA} tactbench "
                              f"reference; restore it from git or regenerate it with --update")
@@ -98,24 +94,8 @@ def load_reference(path: Path) -> dict[str, Any]:
     return ref
 
 
-def _tolerance_ok(tol: Any) -> bool:
-    """A tolerance dict of numbers, with an optional ``methods`` dict of such dicts."""
-    def numbers(d: Any) -> bool:
-        return isinstance(d, dict) and all(
-            isinstance(v, int | float) and not isinstance(v, bool) for v in d.values())
-    methods = tol.get("methods", {}) if isinstance(tol, dict) else None
-    return (isinstance(methods, dict) and numbers({k: v for k, v in tol.items() if k != "methods"})
-            and all(numbers(v) for v in methods.values()))
-
-
-def margin(ref: float, tolerance: dict[str, Any]) -> float:
+def margin(ref: float, tolerance: dict[str, float]) -> float:
     return max(float(tolerance["relative"]) * abs(ref), float(tolerance["absolute"]))
-
-
-def column_tolerance(tolerance: dict[str, Any], column: str) -> dict[str, Any]:
-    """The margins of one result column: ``tolerance``'s, with the ``methods`` entry of its
-    method (the column name before any "@perception") in their place."""
-    return {**tolerance, **tolerance.get("methods", {}).get(column.split("@")[0], {})}
 
 
 def compare(reference: dict[str, Any], results: dict[tuple[str, str], dict]) -> list[Comparison]:
@@ -145,7 +125,7 @@ def compare(reference: dict[str, Any], results: dict[tuple[str, str], dict]) -> 
                                        str(res.get("failure") or "no value")))
                 continue
             worse = (value - ref) if lower else (ref - value)
-            m = margin(ref, column_tolerance(tol, method))
+            m = margin(ref, tol)
             status = "REGRESSED" if worse > m else "improved" if worse < -m else "ok"
             rows.append(Comparison(method, oid, ref, float(value), status))
     for method, oid in sorted(set(results) - seen):

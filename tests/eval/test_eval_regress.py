@@ -189,24 +189,3 @@ def test_method_restricts_the_comparison(reference: Path, tmp_path: Path, capsys
     code = main(["regress", "--reference", str(reference), "--results", str(res),
                  "--method", "hull,touchsdf"])
     assert code == 2 and "no entries for it" in capsys.readouterr().err
-
-
-def test_a_method_can_have_its_own_margins_under_every_perception(reference, tmp_path, capsys):
-    ref = json.loads(reference.read_text())
-    ref["tolerance"]["methods"] = {"poisson": {"relative": 0.15}}
-    ref["entries"]["poisson@unet"] = dict(ref["entries"]["poisson"])
-    reference.write_text(json.dumps(ref))
-    vals = {**BASE, **{("poisson@unet", o): v for (m, o), v in BASE.items() if m == "poisson"}}
-    vals[("poisson", "mug-0000")] = 0.1000 * 1.12  # within poisson's 15 %
-    vals[("poisson@unet", "bottle-0000")] = 0.0800 * 1.12
-    assert run(reference, write_results(tmp_path / "r", vals)) == 0
-    vals[("hull", "mug-0000")] = 0.0600 * 1.12  # hull keeps the 5 %
-    assert run(reference, write_results(tmp_path / "r2", vals)) == 1
-    vals[("hull", "mug-0000")] = 0.0600
-    vals[("poisson@unet", "bottle-0000")] = 0.0800 * 1.16
-    assert run(reference, write_results(tmp_path / "r3", vals)) == 1
-    assert "REGRESSED" in capsys.readouterr().out
-    ref["tolerance"]["methods"] = {"poisson": 0.15}
-    reference.write_text(json.dumps(ref))
-    assert run(reference, write_results(tmp_path / "r4", BASE)) == 2  # one error line
-    assert "not a schema-1 tactbench reference" in capsys.readouterr().err
