@@ -17,6 +17,12 @@ from pathlib import Path
 from tactbench.errors import TactbenchError
 
 
+def given(args: argparse.Namespace, *names: str) -> dict:
+    """The options among ``names`` that were given (not None): the rest keep their config's
+    default, which is defined once, in the config dataclass."""
+    return {n: getattr(args, n) for n in names if getattr(args, n) is not None}
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
     from reconstruct.guidance.prior.data import (
         PriorDataConfig,
@@ -25,8 +31,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     )
 
     cats = parse_categories(args.categories)
-    cfg = PriorDataConfig(categories=cats, shapes=args.shapes, views=args.views,
-                          resolution=args.resolution, seed=args.seed)
+    cfg = PriorDataConfig(categories=cats, **given(args, "shapes", "views", "resolution", "seed"))
     t0 = time.perf_counter()
     say = None if args.quiet else (lambda m: print(f"  {m}", flush=True))
     out = render_training_set(cfg, args.out, say)
@@ -64,8 +69,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     data = PriorData.load(args.data)
     init = load_prior(args.init) if args.init else None
-    cfg = PriorTrainConfig(steps=args.steps, batch=args.batch, lr=args.lr, threads=args.threads,
-                           seed=args.seed)
+    cfg = PriorTrainConfig(**given(args, "steps", "batch", "lr", "threads", "seed"))
     out = Path(args.out) if args.out else default_weights()
     bar = None  # made at the first step: an error before it prints one line only
 
@@ -183,22 +187,24 @@ def add_prior_commands(subparsers: argparse._SubParsersAction) -> None:
     r = sub.add_parser("render", help="render the prior's training normal maps (train seeds)")
     r.add_argument("--out", default="prior_data.npz", help="output .npz (resumable)")
     r.add_argument("--categories", default="all", help="comma list or 'all' (12 categories)")
-    r.add_argument("--shapes", type=int, default=100, help="shapes per category")
-    r.add_argument("--views", type=int, default=24, help="views per shape")
-    r.add_argument("--resolution", type=int, default=32, help="image side (px)")
-    r.add_argument("--seed", type=int, default=0, help="camera seed")
+    r.add_argument("--shapes", type=int, help="shapes per category (default: PriorDataConfig's)")
+    r.add_argument("--views", type=int, help="views per shape")
+    r.add_argument("--resolution", type=int, help="image side (px)")
+    r.add_argument("--seed", type=int, help="camera seed")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(func=_cmd_render)
     t = sub.add_parser("train", help="train the prior (reproduces assets/prior/prior.pt)")
     t.add_argument("--data", default="prior_data.npz", help="file from `tactbench prior render`")
     t.add_argument("--out", default=None, help="weights file (default: assets/prior/prior.pt)")
-    t.add_argument("--steps", type=int, default=6000)
-    t.add_argument("--batch", type=int, default=48)
-    t.add_argument("--lr", type=float, default=5e-4, help="peak AdamW learning rate")
+    t.add_argument("--steps", type=int,
+                   help="optimisation steps (unset options: PriorTrainConfig's defaults, those "
+                   "of the shipped weights)")
+    t.add_argument("--batch", type=int, help="images per step")
+    t.add_argument("--lr", type=float, help="peak AdamW learning rate")
     t.add_argument("--init", default=None,
                    help="start from this prior.pt (same architecture) instead of from scratch")
-    t.add_argument("--threads", type=int, default=2, help="torch threads")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--threads", type=int, help="torch threads")
+    t.add_argument("--seed", type=int, help="batches, prompts and noise")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=_cmd_train)
     s = sub.add_parser("sample", help="draw normal maps for prompts into a PNG grid")
