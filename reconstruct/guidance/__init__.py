@@ -100,7 +100,8 @@ def build_guidance(config: GuidanceConfig) -> Guidance:
     """The backend that ``config`` names (its files, resolution and SDS schedule)."""
     if config.backend == "sd":
         return make_guidance("sd", sd_model=config.sd_model, resolution=config.sd_resolution,
-                             config=config.sds)
+                             config=config.sds, negative_prompt=config.negative)
     if config.backend == "prior":
-        return make_guidance("prior", weights=config.prior_weights, config=config.sds)
+        return make_guidance("prior", weights=config.prior_weights, config=config.sds,
+                             negative=config.negative)
     return make_guidance("none")

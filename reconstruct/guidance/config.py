@@ -18,6 +18,11 @@ WEIGHTINGS = ("sds", "fantasia3d", "uniform")
 BACKENDS = ("prior", "sd", "none")
 
 
+def negative_prompt(template: str, prompt: str) -> str:
+    """CFG's unconditional prompt: ``template`` with ``{prompt}`` replaced by ``prompt``."""
+    return template.replace("{prompt}", prompt)
+
+
 @dataclass(frozen=True)
 class SDSConfig:
     """Settings shared by every SDS backend (defaults: TouchAnything's public stage-1 config).
@@ -153,6 +158,9 @@ class GuidanceConfig:
         "none" (no SDS: the same fit as ``tactile-only``).
     prompt: None (the object's own prompt, e.g. "a mug") or a text replacing it ("" for the
         empty prompt; the prompt ablation uses "an airplane").
+    negative: the prompt of CFG's unconditional branch: "" (the empty prompt, standard CFG)
+        or a text in which ``{prompt}`` stands for the prompt, e.g. "a convex hull of
+        {prompt}" (a prior trained on convex hulls, docs/prior.md).
     start: the first guided stage-1 step (the paper's warm-up: tactile losses alone before);
         every: steps between guided steps.
     weight: factor on the SDS loss (paper 0.01); grad_ratio: 0, or a cap on |grad SDS| as
@@ -161,6 +169,10 @@ class GuidanceConfig:
         state with learning rates lr_factor x the tactile ones: Adam normalises each
         parameter's gradient, so on parameters only SDS reaches a norm cap alone does not bound
         the step; this does).
+    levels: 0 (the SDS gradient reaches every hash-grid level) or L: it reaches only the
+        table rows of the grid's first L (coarsest) levels and the MLP, so SDS can move the
+        surface at the scale of those cells but cannot crumple it finer; the tactile gradient
+        reaches every level either way.
     views: the rendered views (:class:`ViewConfig`); sds: the SDS schedule (:class:`SDSConfig`).
     """
 
@@ -169,11 +181,13 @@ class GuidanceConfig:
     sd_model: str | None = None
     sd_resolution: int = 512
     prompt: str | None = None
+    negative: str = ""
     start: int = 500
     every: int = 1
     weight: float = 1.0
     grad_ratio: float = 0.3
     lr_factor: float = 0.0
+    levels: int = 0
     views: ViewConfig = field(default_factory=ViewConfig)
     sds: SDSConfig = field(default_factory=lambda: SDSConfig.preset("prior-cpu-fast"))
 
@@ -183,9 +197,10 @@ class GuidanceConfig:
                 f"unknown guidance {self.backend!r}; use one of: {', '.join(BACKENDS)}")
         if self.start < 0 or self.every < 1:
             raise TactbenchError("guidance.start must be >= 0 and guidance.every >= 1")
-        if min(self.weight, self.grad_ratio, self.lr_factor) < 0 or self.sd_resolution < 64:
-            raise TactbenchError("guidance.weight, grad_ratio and lr_factor must be >= 0, "
-                                 "sd_resolution >= 64")
+        if min(self.weight, self.grad_ratio, self.lr_factor, self.levels) < 0 \
+                or self.sd_resolution < 64:
+            raise TactbenchError("guidance.weight, grad_ratio, lr_factor and levels must be "
+                                 ">= 0, sd_resolution >= 64")
 
     def guided(self, step: int) -> bool:
         """Whether stage-1 ``step`` takes an SDS step."""

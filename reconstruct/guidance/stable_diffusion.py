@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from reconstruct.guidance.base import GuidanceOutput
-from reconstruct.guidance.config import SDSConfig
+from reconstruct.guidance.config import SDSConfig, negative_prompt
 from reconstruct.guidance.sds import score_distillation
 from tactbench.errors import TactbenchError
 
@@ -213,7 +213,7 @@ class StableDiffusionGuidance:
         if prompt not in self._embeddings:
             tok = self.tokenizer
             ids = tok(
-                [prompt, self.negative_prompt],
+                [prompt, negative_prompt(self.negative_prompt, prompt)],
                 padding="max_length",
                 max_length=tok.model_max_length,
                 truncation=True,

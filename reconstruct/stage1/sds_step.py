@@ -60,6 +60,16 @@ def capped_scale(n_tactile: float, n_sds: float, ratio: float) -> float:
     return 1.0
 
 
+def coarse_only(grads: list[Tensor], params: list[Tensor], field: SDFField, levels: int
+                ) -> None:
+    """Zero, in place, the rows of the field's hash-table levels from ``levels`` on in
+    ``grads`` (one gradient per tensor of ``params``)."""
+    enc = field.encoding
+    if levels < len(enc.offsets):
+        k = next(i for i, p in enumerate(params) if p is enc.table)
+        grads[k][enc.offsets[levels]:] = 0.0
+
+
 class SplitGradients(NamedTuple):
     """The tactile and guidance gradients of one step (per parameter), their norms and the
     :func:`capped_scale` factor on the guidance one."""
@@ -71,17 +81,21 @@ class SplitGradients(NamedTuple):
     scale: float
 
 
-def guidance_gradient(params: list[Tensor], backward: Callable[[], Any], ratio: float
+def guidance_gradient(params: list[Tensor], backward: Callable[[], Any], ratio: float,
+                      restrict: Callable[[list[Tensor]], None] | None = None
                       ) -> tuple[SplitGradients, Any]:
     """Separate the guidance gradient from the tactile one already in the ``params``' ``.grad``:
     copy the tactile gradients, clear them, call ``backward`` (render, guidance loss,
-    ``.backward()``), copy the guidance gradients. Returns them (:class:`SplitGradients`, cap
-    ``ratio``) and what ``backward`` returned; ``.grad`` is left holding the guidance one."""
+    ``.backward()``), copy the guidance gradients and let ``restrict`` edit them in place
+    (before the norms). Returns them (:class:`SplitGradients`, cap ``ratio``) and what
+    ``backward`` returned; ``.grad`` is left holding the guidance one."""
     g_tac = copy_grads(params)
     for p in params:
         p.grad = None
     out = backward()
     g_sds = copy_grads(params)
+    if restrict is not None:
+        restrict(g_sds)
     n_tac, n_sds = grad_norm(g_tac), grad_norm(g_sds)
     return SplitGradients(g_tac, g_sds, n_tac, n_sds, capped_scale(n_tac, n_sds, ratio)), out
 
@@ -124,7 +138,11 @@ class SDSStep:
             (cfg.weight * out.loss).backward()
             return out
 
-        split, out = guidance_gradient(params, backward, cfg.grad_ratio)
+        restrict = None
+        if cfg.levels:
+            def restrict(grads: list[Tensor]) -> None:
+                coarse_only(grads, params, field, cfg.levels)
+        split, out = guidance_gradient(params, backward, cfg.grad_ratio, restrict)
         scale = split.scale
         for p, a, b in zip(params, split.tactile, split.guidance, strict=True):
             p.grad = a + scale * b if self.own_opt is None else scale * b

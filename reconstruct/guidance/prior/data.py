@@ -27,6 +27,7 @@ import torch
 import trimesh
 
 from reconstruct.files import written_atomically
+from reconstruct.guidance.prior.prompts import DATA_CATEGORIES, HULL, hull_caption
 from reconstruct.render.rays import object_fov, orbit_cameras, pinhole_rays
 from tactbench.errors import TactbenchError
 from tactbench.shapes import PRIOR_CATEGORIES, describe, make_shape, train_seeds
@@ -35,8 +36,12 @@ _GL = np.array([1.0, -1.0, -1.0])  # OpenCV camera axes -> OpenGL camera axes
 
 
 def parse_categories(text: str) -> tuple[str, ...]:
-    """``--categories``: "all" (the twelve prior categories) or a comma list."""
-    return PRIOR_CATEGORIES if text == "all" else tuple(c.strip() for c in text.split(","))
+    """``--categories``: a comma list in which "all" stands for the twelve shape categories
+    (e.g. "all,hull": those and the convex hulls)."""
+    out: list[str] = []
+    for c in (c.strip() for c in text.split(",")):
+        out += PRIOR_CATEGORIES if c == "all" else [c]
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -62,10 +67,10 @@ class PriorDataConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        unknown = [c for c in self.categories if c not in PRIOR_CATEGORIES]
+        unknown = [c for c in self.categories if c not in DATA_CATEGORIES]
         if unknown:
             raise TactbenchError(f"unknown prior categories {', '.join(unknown)}; "
-                                 f"choose from {', '.join(PRIOR_CATEGORIES)}")
+                                 f"choose from {', '.join(DATA_CATEGORIES)}")
         if min(self.shapes, self.views, self.resolution, self.supersample) < 1:
             raise TactbenchError("prior data: shapes, views, resolution and supersample must be "
                                  ">= 1")
@@ -120,9 +125,11 @@ def render_normal_views(mesh: trimesh.Trimesh, cam_to_world: np.ndarray,
 
 
 def render_shape_views(category: str, seed: int, config: PriorDataConfig,
-                       rng: np.random.Generator) -> tuple[np.ndarray, str]:
-    """(views, R, R, 3) uint8 renders of ``make_shape(category, seed)`` and its caption."""
+                       rng: np.random.Generator, hull: bool = False) -> tuple[np.ndarray, str]:
+    """(views, R, R, 3) uint8 renders of ``make_shape(category, seed)`` (``hull``: of its
+    convex hull) and its caption."""
     mesh = make_shape(category, seed)
+    mesh = mesh.convex_hull if hull else mesh
     g = torch.Generator().manual_seed(int(rng.integers(2**62)))
     cams = []
     for _ in range(config.views):  # one bound per view: the jitter varies within a shape
@@ -133,16 +140,23 @@ def render_shape_views(category: str, seed: int, config: PriorDataConfig,
         cams.append(cam.numpy()[0])
     images = render_normal_views(mesh, np.stack(cams), k.numpy(), config.resolution,
                                  config.supersample)  # one ray-casting scene for all views
-    return np.round(images * 255).astype(np.uint8), describe(category, seed)
+    caption = hull_caption(category) if hull else describe(category, seed)
+    return np.round(images * 255).astype(np.uint8), caption
 
 
 def _render_category(category: str, config: PriorDataConfig,
                      progress: Callable[[str], None] | None) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng([config.seed, PRIOR_CATEGORIES.index(category)])
+    """The renders of one category; ``HULL``: shape i is the hull of seed i of the shape
+    category i mod 12."""
+    rng = np.random.default_rng([config.seed, DATA_CATEGORIES.index(category)])
     seeds = list(train_seeds()[: config.shapes])
     images, captions = [], []
     for i, seed in enumerate(seeds):
-        img, cap = render_shape_views(category, seed, config, rng)
+        if category == HULL:
+            img, cap = render_shape_views(PRIOR_CATEGORIES[i % len(PRIOR_CATEGORIES)], seed,
+                                          config, rng, hull=True)
+        else:
+            img, cap = render_shape_views(category, seed, config, rng)
         images.append(img)
         captions.append(cap)
         if progress is not None and (i + 1) % 10 == 0:

@@ -15,7 +15,7 @@ import torch.nn.functional as F  # noqa: N812 - the usual alias
 from torch import Tensor
 
 from reconstruct.guidance.base import GuidanceOutput
-from reconstruct.guidance.config import SDSConfig
+from reconstruct.guidance.config import SDSConfig, negative_prompt
 from reconstruct.guidance.prior.model import PriorModel, load_prior
 from reconstruct.guidance.sds import score_distillation
 
@@ -33,8 +33,11 @@ class PriorGuidance:
     name = "prior"
 
     def __init__(self, weights: str | os.PathLike | None = None,
-                 config: SDSConfig | None = None, model: PriorModel | None = None) -> None:
-        """weights: a ``prior.pt`` (default: the shipped one); model: a ready model instead."""
+                 config: SDSConfig | None = None, model: PriorModel | None = None,
+                 negative: str = "") -> None:
+        """weights: a ``prior.pt`` (default: the shipped one); model: a ready model instead;
+        negative: CFG's unconditional prompt (``{prompt}``: the object's prompt)."""
+        self.negative = negative
         self.model = model.eval() if model is not None else load_prior(weights)
         self.model.requires_grad_(False)
         self.config = config or SDSConfig.preset("cpu-fast")
@@ -50,8 +53,9 @@ class PriorGuidance:
     def __call__(self, images: Tensor, prompt: str, step: int,
                  generator: torch.Generator | None = None) -> GuidanceOutput:
         x = to_prior_input(images.float(), self.model.config.resolution)
+        negative = negative_prompt(self.negative, prompt)
         out = score_distillation(x, self.model, self.model.alphas_cumprod,
-                                 self.embedding(prompt), self.embedding(""), self.config, step,
-                                 generator)
-        out.info["unknown_words"] = self.model.vocab.unknown(prompt)
+                                 self.embedding(prompt), self.embedding(negative), self.config,
+                                 step, generator)
+        out.info["unknown_words"] = self.model.vocab.unknown(f"{prompt} {negative}")
         return out

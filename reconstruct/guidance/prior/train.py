@@ -28,9 +28,9 @@ import torch
 
 from reconstruct.guidance.prior.diffusion import denoising_loss
 from reconstruct.guidance.prior.model import PriorConfig, PriorModel, save_atomically, save_prior
+from reconstruct.guidance.prior.prompts import class_prompt
 from reconstruct.guidance.prior.text import Vocabulary
 from tactbench.errors import TactbenchError
-from tactbench.shapes import PRIOR_PROMPTS
 
 CODE_VERSION = "prior-1"
 
@@ -89,7 +89,7 @@ class PriorData:
                                  "with `tactbench prior render --out FILE`") from None
 
     def vocabulary(self) -> Vocabulary:
-        classes = [PRIOR_PROMPTS[c] for c in self.categories]
+        classes = [class_prompt(c) for c in self.categories]
         return Vocabulary.from_captions([*classes, *self.captions.reshape(-1)])
 
 
@@ -110,7 +110,7 @@ def draw_prompts(data: PriorData, cat: np.ndarray, shape: np.ndarray, rng: np.ra
         elif x < empty_rate + caption_rate:
             out.append(str(data.captions[c, s]))
         else:
-            out.append(PRIOR_PROMPTS[data.categories[c]])
+            out.append(class_prompt(data.categories[c]))
     return out
 
 
@@ -131,7 +131,7 @@ def validation_loss(model: PriorModel, data: PriorData, shapes: slice, prompt: s
     n = len(data.categories)
     names = {"class": cats, "wrong": (cats + 1) % n}
     prompts = ([""] * len(cats) if prompt == "empty"
-               else [PRIOR_PROMPTS[data.categories[c]] for c in names[prompt]])
+               else [class_prompt(data.categories[c]) for c in names[prompt]])
     cond = model.embed(prompts)
     g = torch.Generator().manual_seed(seed)
     total = 0.0

@@ -137,6 +137,22 @@ def test_separate_sds_optimiser_bounds_each_parameters_step(obs):
     assert [h["step"] for h in hist if "sds" in h] == [2]
 
 
+def test_coarse_levels_keep_sds_off_the_finer_levels(obs):
+    """With guidance.levels L the SDS gradient moves the table rows of levels < L only: the
+    rows of the finer active levels end exactly as in the tactile fit."""
+    cfg, levels = small(3, lr_decay=1.0), 2
+    with torch_threads(1):
+        plain = fit_stage1(obs, cfg, seed=0).field
+        guided = fit_stage1(obs, cfg, 0, guide(AnyGradient(), 2, 1, 8, grad_ratio=0.0,
+                                               levels=levels)).field
+    enc = plain.encoding
+    cut, end = enc.offsets[levels], enc.offsets[enc.active]
+    a, b = plain.encoding.table.detach(), guided.encoding.table.detach()
+    assert enc.active > levels
+    assert torch.equal(a[cut:end], b[cut:end])
+    assert float((a[:cut] - b[:cut]).abs().max()) > 1e-4
+
+
 def test_the_none_backend_is_the_tactile_fit(obs):
     from reconstruct.guidance import NoGuidance
 
