@@ -1,0 +1,90 @@
+"""Does the prior tell a shape from its convex hull? (what SDS needs to open a bowl or a mug)
+
+    python benchmarks/prior_hull_check.py [--weights PRIOR.pt] [--seeds 10500,10501]
+
+Stage 1 starts from the convex hull of the touches, so an untouched opening (a bowl's, a
+mug's) starts closed by a lid. SDS can only open it if the prior finds the real shape likelier
+than its hull. For each benchmark category and seed (train seeds no prior here was trained on)
+this renders 24 views of the shape and of its convex hull exactly as the prior's training data
+(the same cameras for both), and prints the prior's noise-prediction error (fixed noise, the
+same for both, mean over t = 100, 200, 300, 400, 600 of 1000) under the class prompt, and the
+hull's excess ``hull / shape - 1``: above 0 the prior prefers the real shape. With
+``--negative`` (e.g. "a convex hull of {prompt}", for a prior trained on hulls) it also prints
+the excess under that prompt, and the CFG direction's preference: how much more the class
+prompt lowers the error of the shape than that of the hull, relative to the negative prompt.
+"""
+
+from __future__ import annotations
+
+from tactbench.executor import pin_cpu_paths
+
+pin_cpu_paths()  # before numpy and torch are imported, as the CLI does
+
+import argparse
+
+import numpy as np
+import torch
+
+from reconstruct.guidance.config import negative_prompt
+from reconstruct.guidance.prior import load_prior
+from reconstruct.guidance.prior.data import PriorDataConfig, render_shape_views
+from reconstruct.guidance.prior.diffusion import denoising_loss
+from reconstruct.guidance.prior.train import to_model_space
+from tactbench.shapes import CATEGORIES, PRIOR_PROMPTS
+
+TIMESTEPS = (100, 200, 300, 400, 600)
+
+
+def noise_error(model, x0: torch.Tensor, prompt: str) -> float:
+    """Mean noise MSE over TIMESTEPS of (B, 3, R, R) [-1, 1] images, fixed noise per t."""
+    cond = model.embed([prompt] * len(x0))
+    g = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        return float(np.mean([float(denoising_loss(model, x0, cond, model.alphas_cumprod, g,
+                                                   torch.full((len(x0),), t)))
+                              for t in TIMESTEPS]))
+
+
+def renders(category: str, seed: int, hull: bool) -> torch.Tensor:
+    """24 training-like views of the shape (or its hull); the same cameras either way."""
+    img, _ = render_shape_views(category, seed, PriorDataConfig(), np.random.default_rng(seed),
+                                hull=hull)
+    return to_model_space(img)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--weights", default=None, help="prior.pt (default: the shipped one)")
+    p.add_argument("--seeds", default="10500,10501")
+    p.add_argument("--categories", default=",".join(CATEGORIES))
+    p.add_argument("--negative", default="", help='e.g. "a convex hull of {prompt}"')
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    model = load_prior(args.weights)
+    head = f"{'category':10s} {'shape':>8s} {'hull':>8s} {'excess':>8s}"
+    if args.negative:
+        head += f" {'neg: shape':>11s} {'hull':>8s} {'excess':>8s} {'cfg pref':>9s}"
+    print(head)
+    rows = []
+    for cat in args.categories.split(","):
+        prompt, vals = PRIOR_PROMPTS[cat], []
+        for seed in (int(s) for s in args.seeds.split(",")):
+            shape, hull = renders(cat, seed, False), renders(cat, seed, True)
+            v = [noise_error(model, shape, prompt), noise_error(model, hull, prompt)]
+            if args.negative:
+                neg = negative_prompt(args.negative, prompt)
+                v += [noise_error(model, shape, neg), noise_error(model, hull, neg)]
+            vals.append(v)
+        m = np.mean(vals, axis=0)
+        rows.append(m)
+        line = f"{cat:10s} {m[0]:8.5f} {m[1]:8.5f} {m[1] / m[0] - 1:+8.1%}"
+        if args.negative:  # CFG moves along eps_text - eps_neg: does it favour the shape?
+            pref = (m[2] - m[0]) / m[2] - (m[3] - m[1]) / m[3]
+            line += f" {m[2]:11.5f} {m[3]:8.5f} {m[3] / m[2] - 1:+8.1%} {pref:+9.1%}"
+        print(line, flush=True)
+    m = np.mean(rows, axis=0)
+    print(f"{'mean':10s} {m[0]:8.5f} {m[1]:8.5f} {m[1] / m[0] - 1:+8.1%}")
+
+
+if __name__ == "__main__":
+    main()
