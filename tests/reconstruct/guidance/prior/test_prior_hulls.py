@@ -5,14 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from tiny_prior import tiny_model
 
 from reconstruct.guidance import GuidanceConfig, SDSConfig, build_guidance
 from reconstruct.guidance.config import negative_prompt
 from reconstruct.guidance.prior import (
-    PriorConfig,
     PriorGuidance,
-    PriorModel,
-    UNetConfig,
     Vocabulary,
     to_prior_input,
 )
@@ -21,9 +19,6 @@ from reconstruct.guidance.prior.prompts import HULL, class_prompt, hull_caption
 from reconstruct.guidance.sds import score_distillation
 from tactbench.errors import TactbenchError
 from tactbench.shapes import PRIOR_CATEGORIES
-
-TINY = PriorConfig(resolution=16, unet=UNetConfig(channels=(8, 16), groups=4), text_dim=16,
-                   text_layers=1, timesteps=100)
 
 
 def test_hull_prompts_and_categories() -> None:
@@ -51,8 +46,7 @@ def test_hull_renders_fill_the_hollow_of_a_bowl() -> None:
 
 
 def test_the_negative_prompt_is_cfgs_unconditional_branch() -> None:
-    torch.manual_seed(0)
-    m = PriorModel(TINY, Vocabulary.from_captions(["a mug", "a convex hull of a mug"]))
+    m = tiny_model(0, Vocabulary.from_captions(["a mug", "a convex hull of a mug"]))
     with torch.no_grad():  # zero-initialised layers (output, prompt modulation) made live
         for p in m.parameters():
             if not p.any():

@@ -9,13 +9,12 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from tiny_prior import TINY, VOCAB, tiny_model
 
 from reconstruct.guidance import SDSConfig, make_guidance
 from reconstruct.guidance.prior import (
-    PriorConfig,
     PriorGuidance,
     PriorModel,
-    UNetConfig,
     Vocabulary,
     add_noise,
     ddim_sample,
@@ -35,15 +34,6 @@ from reconstruct.guidance.prior.train import (
 from reconstruct.guidance.sds import sds_weights
 from reconstruct.render import NeuSConfig, object_fov, orbit_cameras, render_normal_maps
 from tactbench.errors import TactbenchError
-
-TINY = PriorConfig(resolution=16, unet=UNetConfig(channels=(8, 16), groups=4), text_dim=16,
-                   text_layers=1, timesteps=100)
-VOCAB = Vocabulary.from_captions(["a mug", "a tall bottle with a cap", "an airplane"])
-
-
-def tiny_model(seed: int = 0) -> PriorModel:
-    torch.manual_seed(seed)
-    return PriorModel(TINY, VOCAB)
 
 
 def test_vocabulary_maps_words_unknowns_and_padding() -> None:
