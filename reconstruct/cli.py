@@ -186,7 +186,9 @@ def add_prior_commands(subparsers: argparse._SubParsersAction) -> None:
     sub = p.add_subparsers(dest="prior_command", required=True)
     r = sub.add_parser("render", help="render the prior's training normal maps (train seeds)")
     r.add_argument("--out", default="prior_data.npz", help="output .npz (resumable)")
-    r.add_argument("--categories", default="all", help="comma list or 'all' (12 categories)")
+    r.add_argument("--categories", default="all",
+                   help="comma list; 'all': the 12 shape categories, 'hull': their convex "
+                   "hulls (e.g. all,hull)")
     r.add_argument("--shapes", type=int, help="shapes per category (default: PriorDataConfig's)")
     r.add_argument("--views", type=int, help="views per shape")
     r.add_argument("--resolution", type=int, help="image side (px)")

@@ -6,9 +6,10 @@ renders the guided views (:mod:`reconstruct.stage1.guided_views`), backpropagate
 ``grad_ratio > 0`` the SDS gradient is scaled down so that its norm is at most that fraction of
 the tactile gradient's norm (norms over all parameters); with ``lr_factor > 0`` it takes its own
 AdamW step (learning rates ``lr_factor`` x the tactile ones) and the shared step sees the
-tactile gradient alone. With ``views.trace_grid`` the renders sphere-trace a
-:class:`~reconstruct.geometry.GridSDF` copy of the field, resampled every ``views.trace_every``
-guided steps.
+tactile gradient alone. With ``levels`` L the SDS gradient keeps only the hash-table rows of the
+grid's L coarsest levels (and the MLP's) before the norms are taken. With ``views.trace_grid``
+the renders sphere-trace a :class:`~reconstruct.geometry.GridSDF` copy of the field, resampled
+every ``views.trace_every`` guided steps.
 """
 
 from __future__ import annotations
