@@ -11,6 +11,11 @@ Open3D casts ``supersample^2`` rays per pixel, averaged (soft edges, like the Ne
 
 Each image keeps its category and the shape's detailed caption (``tactbench.shapes.describe``);
 the training loop picks the class prompt, the caption or the empty prompt per sample.
+
+Besides the twelve shape categories the set may hold ``HULL``: the convex hulls of the same
+generators' shapes, captioned "a convex hull of a mug" (class prompt "a convex hull"), for
+CFG's negative prompt (``guidance.negative``): a direction away from what the touches alone
+make (stage 1 starts from the hull of the contact points) towards the class.
 """
 
 from __future__ import annotations
@@ -27,12 +32,24 @@ import torch
 import trimesh
 
 from reconstruct.files import written_atomically
-from reconstruct.guidance.prior.prompts import DATA_CATEGORIES, HULL, hull_caption
 from reconstruct.render.rays import object_fov, orbit_cameras, pinhole_rays
 from tactbench.errors import TactbenchError
-from tactbench.shapes import PRIOR_CATEGORIES, describe, make_shape, train_seeds
+from tactbench.shapes import PRIOR_CATEGORIES, PRIOR_PROMPTS, describe, make_shape, train_seeds
 
 _GL = np.array([1.0, -1.0, -1.0])  # OpenCV camera axes -> OpenGL camera axes
+HULL = "hull"
+HULL_PROMPT = "a convex hull"
+DATA_CATEGORIES = (*PRIOR_CATEGORIES, HULL)
+
+
+def class_prompt(category: str) -> str:
+    """The class prompt of a training category ("a mug"; ``HULL``: "a convex hull")."""
+    return HULL_PROMPT if category == HULL else PRIOR_PROMPTS[category]
+
+
+def hull_caption(category: str) -> str:
+    """The caption of the convex hull of a ``category`` shape: "a convex hull of a mug"."""
+    return f"{HULL_PROMPT} of {PRIOR_PROMPTS[category]}"
 
 
 def parse_categories(text: str) -> tuple[str, ...]:

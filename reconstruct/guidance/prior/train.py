@@ -26,9 +26,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from reconstruct.guidance.prior.data import class_prompt
 from reconstruct.guidance.prior.diffusion import denoising_loss
 from reconstruct.guidance.prior.model import PriorConfig, PriorModel, save_atomically, save_prior
-from reconstruct.guidance.prior.prompts import class_prompt
 from reconstruct.guidance.prior.text import Vocabulary
 from tactbench.errors import TactbenchError
 

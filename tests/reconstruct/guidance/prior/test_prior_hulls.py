@@ -14,8 +14,14 @@ from reconstruct.guidance.prior import (
     Vocabulary,
     to_prior_input,
 )
-from reconstruct.guidance.prior.data import PriorDataConfig, parse_categories, render_shape_views
-from reconstruct.guidance.prior.prompts import HULL, class_prompt, hull_caption
+from reconstruct.guidance.prior.data import (
+    HULL,
+    PriorDataConfig,
+    class_prompt,
+    hull_caption,
+    parse_categories,
+    render_shape_views,
+)
 from reconstruct.guidance.sds import score_distillation
 from tactbench.errors import TactbenchError
 from tactbench.shapes import PRIOR_CATEGORIES
