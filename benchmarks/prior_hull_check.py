@@ -28,7 +28,7 @@ import torch
 from reconstruct.guidance.config import negative_prompt
 from reconstruct.guidance.prior import load_prior
 from reconstruct.guidance.prior.data import PriorDataConfig, render_shape_views
-from reconstruct.guidance.prior.diffusion import denoising_loss
+from reconstruct.guidance.prior.diffusion import noise_errors
 from reconstruct.guidance.prior.train import to_model_space
 from tactbench.shapes import CATEGORIES, PRIOR_PROMPTS
 
@@ -38,11 +38,8 @@ TIMESTEPS = (100, 200, 300, 400, 600)
 def noise_error(model, x0: torch.Tensor, prompt: str) -> float:
     """Mean noise MSE over TIMESTEPS of (B, 3, R, R) [-1, 1] images, fixed noise per t."""
     cond = model.embed([prompt] * len(x0))
-    g = torch.Generator().manual_seed(0)
-    with torch.no_grad():
-        return float(np.mean([float(denoising_loss(model, x0, cond, model.alphas_cumprod, g,
-                                                   torch.full((len(x0),), t)))
-                              for t in TIMESTEPS]))
+    return float(np.mean(noise_errors(model, x0, cond, model.alphas_cumprod, TIMESTEPS,
+                                      torch.Generator().manual_seed(0))))
 
 
 def renders(category: str, seed: int, hull: bool) -> torch.Tensor:

@@ -30,7 +30,7 @@ import torch
 from reconstruct.geometry import extract_mesh
 from reconstruct.guidance.prior import load_prior
 from reconstruct.guidance.prior.data import render_normal_views
-from reconstruct.guidance.prior.diffusion import denoising_loss
+from reconstruct.guidance.prior.diffusion import noise_errors
 from reconstruct.methods.tactile_only import TactileOnlyConfig, TactileOnlyMethod
 from reconstruct.render import object_fov, orbit_cameras, render_normal_maps
 from reconstruct.stage1 import fit_stage1
@@ -44,10 +44,8 @@ def noise_error(model, images: torch.Tensor, prompt: str) -> list[float]:
     """Noise MSE of ``model`` on (B, 3, H, W) [0, 1] images at each of TIMESTEPS."""
     x0 = images.float() * 2 - 1
     cond = model.embed([prompt] * len(x0))
-    g = torch.Generator().manual_seed(0)
-    with torch.no_grad():
-        return [float(denoising_loss(model, x0, cond, model.alphas_cumprod, g,
-                                     torch.full((len(x0),), t))) for t in TIMESTEPS]
+    return noise_errors(model, x0, cond, model.alphas_cumprod, TIMESTEPS,
+                        torch.Generator().manual_seed(0))
 
 
 def object_renders(rec, sensor, px: float, views: int, size: int = 32

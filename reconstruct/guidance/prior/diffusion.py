@@ -7,7 +7,7 @@ is ``x_t = sqrt(a_t) x_0 + sqrt(1 - a_t) eps`` with ``a_t = alphas_cumprod[t]``,
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import torch
 from torch import Tensor
@@ -41,6 +41,16 @@ def denoising_loss(eps_model: EpsFn, x0: Tensor, cond: Tensor, alphas_cumprod: T
     noise = torch.randn(x0.shape, generator=generator)
     pred = eps_model(add_noise(x0, t, noise, alphas_cumprod), t, cond)
     return (pred - noise).pow(2).mean()
+
+
+@torch.no_grad()
+def noise_errors(eps_model: EpsFn, x0: Tensor, cond: Tensor, alphas_cumprod: Tensor,
+                 timesteps: Sequence[int], generator: torch.Generator) -> list[float]:
+    """:func:`denoising_loss` of the whole batch at each of ``timesteps`` in turn, the noise of
+    each drawn from ``generator`` (the same seed gives the same numbers)."""
+    return [float(denoising_loss(eps_model, x0, cond, alphas_cumprod, generator,
+                                 torch.full((x0.shape[0],), int(t), dtype=torch.long)))
+            for t in timesteps]
 
 
 @torch.no_grad()

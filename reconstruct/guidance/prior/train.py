@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from reconstruct.guidance.prior.data import class_prompt
-from reconstruct.guidance.prior.diffusion import denoising_loss
+from reconstruct.guidance.prior.diffusion import denoising_loss, noise_errors
 from reconstruct.guidance.prior.model import PriorConfig, PriorModel, save_atomically, save_prior
 from reconstruct.guidance.prior.text import Vocabulary
 from tactbench.errors import TactbenchError
@@ -133,13 +133,10 @@ def validation_loss(model: PriorModel, data: PriorData, shapes: slice, prompt: s
     prompts = ([""] * len(cats) if prompt == "empty"
                else [class_prompt(data.categories[c]) for c in names[prompt]])
     cond = model.embed(prompts)
-    g = torch.Generator().manual_seed(seed)
-    total = 0.0
-    ts = torch.linspace(20, model.config.timesteps - 20, per_t).long()
-    for t in ts:
-        total += float(denoising_loss(model, x0, cond, model.alphas_cumprod, g,
-                                      t.repeat(len(x0))))
-    return total / per_t
+    ts = torch.linspace(20, model.config.timesteps - 20, per_t).long().tolist()
+    errors = noise_errors(model, x0, cond, model.alphas_cumprod, ts,
+                          torch.Generator().manual_seed(seed))
+    return sum(errors) / per_t
 
 
 def warm_start(model: PriorModel, init: PriorModel) -> None:
