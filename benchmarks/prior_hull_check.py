@@ -36,16 +36,17 @@ TIMESTEPS = (100, 200, 300, 400, 600)
 
 
 def noise_error(model, x0: torch.Tensor, prompt: str) -> float:
-    """Mean noise MSE over TIMESTEPS of (B, 3, R, R) [-1, 1] images, fixed noise per t."""
+    """Mean noise MSE over TIMESTEPS of (B, C, R, R) [-1, 1] images, fixed noise per t."""
     cond = model.embed([prompt] * len(x0))
     return float(np.mean(noise_errors(model, x0, cond, model.alphas_cumprod, TIMESTEPS,
                                       torch.Generator().manual_seed(0))))
 
 
-def renders(category: str, seed: int, hull: bool) -> torch.Tensor:
-    """24 training-like views of the shape (or its hull); the same cameras either way."""
-    img, _ = render_shape_views(category, seed, PriorDataConfig(), np.random.default_rng(seed),
-                                hull=hull)
+def renders(category: str, seed: int, hull: bool, nearness: bool) -> torch.Tensor:
+    """24 training-like views of the shape (or its hull); the same cameras either way
+    (``nearness``: with the nearness channel, for a prior that sees depth)."""
+    img, _ = render_shape_views(category, seed, PriorDataConfig(nearness=nearness),
+                                np.random.default_rng(seed), hull=hull)
     return to_model_space(img)
 
 
@@ -58,6 +59,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     model = load_prior(args.weights)
+    nearness = model.config.unet.image_channels == 4
     head = f"{'category':10s} {'shape':>8s} {'hull':>8s} {'excess':>8s}"
     if args.negative:
         head += f" {'neg: shape':>11s} {'hull':>8s} {'excess':>8s} {'cfg pref':>9s}"
@@ -66,7 +68,7 @@ def main() -> None:
     for cat in args.categories.split(","):
         prompt, vals = PRIOR_PROMPTS[cat], []
         for seed in (int(s) for s in args.seeds.split(",")):
-            shape, hull = renders(cat, seed, False), renders(cat, seed, True)
+            shape, hull = renders(cat, seed, False, nearness), renders(cat, seed, True, nearness)
             v = [noise_error(model, shape, prompt), noise_error(model, hull, prompt)]
             if args.negative:
                 neg = negative_prompt(args.negative, prompt)

@@ -10,6 +10,7 @@ Handlers import torch and the models lazily, so ``tactbench --help`` stays fast.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -31,7 +32,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     )
 
     cats = parse_categories(args.categories)
-    cfg = PriorDataConfig(categories=cats, **given(args, "shapes", "views", "resolution", "seed"))
+    cfg = PriorDataConfig(categories=cats, nearness=args.nearness,
+                          **given(args, "shapes", "views", "resolution", "seed"))
     t0 = time.perf_counter()
     say = None if args.quiet else (lambda m: print(f"  {m}", flush=True))
     out = render_training_set(cfg, args.out, say)
@@ -69,7 +71,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     data = PriorData.load(args.data)
     init = load_prior(args.init) if args.init else None
-    cfg = PriorTrainConfig(**given(args, "steps", "batch", "lr", "threads", "seed"))
+    base = PriorTrainConfig().model  # the architecture, with the data's image channels
+    model = dataclasses.replace(base, unet=dataclasses.replace(
+        base.unet, image_channels=int(data.images.shape[-1])))
+    cfg = PriorTrainConfig(model=model, **given(args, "steps", "batch", "lr", "threads", "seed"))
     out = Path(args.out) if args.out else default_weights()
     bar = None  # made at the first step: an error before it prints one line only
 
@@ -193,6 +198,8 @@ def add_prior_commands(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--views", type=int, help="views per shape")
     r.add_argument("--resolution", type=int, help="image side (px)")
     r.add_argument("--seed", type=int, help="camera seed")
+    r.add_argument("--nearness", action="store_true",
+                   help="a fourth channel: the nearness map (a prior that sees depth)")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(func=_cmd_render)
     t = sub.add_parser("train", help="train the prior (reproduces assets/prior/prior.pt)")

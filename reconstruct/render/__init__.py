@@ -29,6 +29,7 @@ from reconstruct.render.rays import (
 )
 from reconstruct.render.views import (
     camera_normals,
+    encode_nearness,
     encode_normal_map,
     render_depth_map,
     render_normal_maps,
@@ -46,6 +47,7 @@ __all__ = [
     "NeuSConfig",
     "Rays",
     "SDFLike",
+    "encode_nearness",
     "encode_normal_map",
     "fov_intrinsics",
     "get_profile",

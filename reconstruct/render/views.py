@@ -1,5 +1,7 @@
 """Whole-image renders from pinhole cameras: normal maps for guidance, depth maps for touches.
 
+A guided view may carry a fourth channel, the nearness of :func:`encode_nearness`.
+
 Normal-map encoding (the issue-4 contract; the prior of issue 5 is trained on it): world
 normals are rotated into the camera (``R^T n``, OpenCV axes x right, y down, z forward), then
 y and z are flipped to the OpenGL convention (x right, y up, z towards the viewer), mapped
@@ -82,6 +84,20 @@ def encode_normal_map(normal_cam: Tensor, opacity: Tensor, normalize: bool = Tru
     else:
         img = 0.5 * normal_cam + 1.0 - 0.5 * a
     return img.clamp(0.0, 1.0).permute(0, 3, 1, 2).contiguous()
+
+
+def encode_nearness(depth: Tensor, opacity: Tensor, cam_dist: Tensor, radius: Tensor | float
+                    ) -> Tensor:
+    """(B,H,W) weight-composited ray distance ``sum w t`` and opacity -> (B,1,H,W) nearness in
+    [0, 1]: ``(D + R - t) / 2R`` composited over 0, with D (B,) each camera's distance to the
+    bound centre and R (scalar or (B,)) the bound radius, in metres. The front of the bound
+    sphere is 1, its centre 0.5, its back and the background 0; unlike a normal map it tells
+    a lid from a hollow below it.
+    """
+    d = torch.as_tensor(cam_dist, dtype=depth.dtype).reshape(-1, 1, 1)
+    r = torch.as_tensor(radius, dtype=depth.dtype).reshape(-1, 1, 1)
+    q = (opacity * (d + r) - depth) / (2.0 * r)
+    return q.clamp(0.0, 1.0)[:, None]
 
 
 def render_normal_maps(

@@ -26,6 +26,7 @@ from reconstruct.guidance import ViewConfig
 from reconstruct.render import (
     NeuSConfig,
     SDFLike,
+    encode_nearness,
     encode_normal_map,
     object_fov,
     orbit_cameras,
@@ -33,6 +34,7 @@ from reconstruct.render import (
     pixel_footprint,
     render_pinhole,
 )
+from reconstruct.render.rays import as_f32
 from reconstruct.stage1.near_touches import touch_weight
 
 
@@ -48,12 +50,15 @@ def guidance_view(field: SDFField, fov_deg: float, render_size: int, normal_px: 
 
 def guidance_images(field: SDFField, bound: SceneBound, inv_s: Tensor, renderer: NeuSConfig,
                     views: ViewConfig, margin: float, generator: torch.Generator,
-                    touches: cKDTree | None = None, tracer: SDFLike | None = None) -> Tensor:
+                    touches: cKDTree | None = None, tracer: SDFLike | None = None,
+                    nearness: bool = False) -> Tensor:
     """(views.count, 3, S, S) normal maps of ``field`` for the guidance (module docstring).
 
     ``margin``: the bound's margin around the contact points (sets the field of view);
     ``touches``: a KD-tree of the contact points (needed for the touch mask); ``tracer``: what
-    the sphere tracing reads (e.g. a :class:`~reconstruct.geometry.GridSDF` of ``field``).
+    the sphere tracing reads (e.g. a :class:`~reconstruct.geometry.GridSDF` of ``field``);
+    ``nearness``: a fourth channel, the nearness map (``encode_nearness``), for a prior that
+    sees depth.
     """
     fov = object_fov(margin)
     s = views.size
@@ -61,6 +66,11 @@ def guidance_images(field: SDFField, bound: SceneBound, inv_s: Tensor, renderer:
     view = guidance_view(field, fov, s, views.normal_px)
     out = render_pinhole(view, cams, k, s, s, inv_s, renderer, bound, generator, tracer)
     images = encode_normal_map(out["normal_cam"], out["opacity"], renderer.normalize_normals)
+    if nearness:
+        dist = torch.linalg.vector_norm(cams[:, :3, 3] - as_f32(bound.centre, "centre", (3,)),
+                                        dim=1)
+        near = encode_nearness(out["depth"], out["opacity"], dist, float(bound.radius))
+        images = torch.cat([images, near], 1)
     near, far = views.touch_mask
     if touches is None or far <= 0:
         return images

@@ -114,6 +114,7 @@ class SDSStep:
         self.touches = cKDTree(points) if cfg.views.touch_mask[1] > 0 else None
         self.tracer: GridSDF | None = None
         self.calls = 0
+        self.nearness = getattr(guided.backend, "channels", 3) == 4  # a prior that sees depth
         self.own_opt = None
         if cfg.lr_factor > 0:
             own = [{"params": grp["params"], "lr": grp["lr"]} for grp in groups]
@@ -134,7 +135,7 @@ class SDSStep:
         def backward() -> Any:
             inv_s = inv_s_from_variance(variance, bound.radius)
             images = guidance_images(field, bound, inv_s, self.renderer, views, self.margin,
-                                     generator, self.touches, self.tracer)
+                                     generator, self.touches, self.tracer, self.nearness)
             out = self.guided.backend(images, self.guided.prompt, step, generator)
             (cfg.weight * out.loss).backward()
             return out

@@ -33,6 +33,7 @@ import trimesh
 
 from reconstruct.files import written_atomically
 from reconstruct.render.rays import object_fov, orbit_cameras, pinhole_rays
+from reconstruct.render.views import encode_nearness
 from tactbench.errors import TactbenchError
 from tactbench.shapes import PRIOR_CATEGORIES, PRIOR_PROMPTS, describe, make_shape, train_seeds
 
@@ -70,7 +71,7 @@ class PriorDataConfig:
     trained on); views: images per shape; resolution: image side (px); supersample: rays per
     pixel side; margin: bound radius / farthest surface point (stage 1: 1.5), jittered by
     ``margin_jitter`` (relative) and the centre by ``centre_jitter`` (bound radii); seed: camera
-    draws.
+    draws; nearness: a fourth channel, the nearness map (``encode_nearness``).
     """
 
     categories: tuple[str, ...] = PRIOR_CATEGORIES
@@ -82,6 +83,7 @@ class PriorDataConfig:
     margin_jitter: float = 0.08
     centre_jitter: float = 0.03
     seed: int = 0
+    nearness: bool = False
 
     def __post_init__(self) -> None:
         unknown = [c for c in self.categories if c not in DATA_CATEGORIES]
@@ -113,11 +115,13 @@ def stage1_like_bound(mesh: trimesh.Trimesh, rng: np.random.Generator, margin: f
 
 
 def render_normal_views(mesh: trimesh.Trimesh, cam_to_world: np.ndarray,
-                        intrinsics: np.ndarray, size: int, supersample: int = 1) -> np.ndarray:
+                        intrinsics: np.ndarray, size: int, supersample: int = 1,
+                        bounds: list[_Bound] | None = None) -> np.ndarray:
     """(B, size, size, 3) float32 normal maps in [0, 1] of ``mesh`` (stage-1 encoding).
 
     cam_to_world (B, 4, 4) OpenCV; intrinsics (3, 3) for ``size``. Face normals, two-sided
-    towards the camera; pixels average ``supersample^2`` rays.
+    towards the camera; pixels average ``supersample^2`` rays. ``bounds``: each view's scene
+    bound; given, a fourth channel holds the nearness (``encode_nearness``, stage 1's too).
     """
     cams = torch.as_tensor(np.asarray(cam_to_world), dtype=torch.float32)
     b, s = cams.shape[0], size * supersample
@@ -137,26 +141,33 @@ def render_normal_views(mesh: trimesh.Trimesh, cam_to_world: np.ndarray,
     rot = cams[:, :3, :3].numpy().astype(np.float64)
     n_cam = np.einsum("bji,bmj->bmi", rot, n) * _GL
     rgb = np.where(mask[..., None], 0.5 * (n_cam + 1.0), 1.0).reshape(b, s, s, 3)
-    rgb = rgb.reshape(b, size, supersample, size, supersample, 3).mean(axis=(2, 4))
+    if bounds is not None:
+        t = np.where(mask, hit["t_hit"].numpy().reshape(b, s * s), 0.0).reshape(b, s, s)
+        dist = np.linalg.norm(cams[:, :3, 3].numpy() - [x.centre for x in bounds], axis=1)
+        near = encode_nearness(torch.as_tensor(t), torch.as_tensor(mask.reshape(b, s, s) * 1.0),
+                               torch.as_tensor(dist), torch.as_tensor([x.radius for x in bounds]))
+        rgb = np.concatenate([rgb, near.numpy().reshape(b, s, s, 1)], -1)
+    c = rgb.shape[-1]
+    rgb = rgb.reshape(b, size, supersample, size, supersample, c).mean(axis=(2, 4))
     return np.clip(rgb, 0.0, 1.0).astype(np.float32)
 
 
 def render_shape_views(category: str, seed: int, config: PriorDataConfig,
                        rng: np.random.Generator, hull: bool = False) -> tuple[np.ndarray, str]:
-    """(views, R, R, 3) uint8 renders of ``make_shape(category, seed)`` (``hull``: of its
+    """(views, R, R, 3 or 4) uint8 renders of ``make_shape(category, seed)`` (``hull``: of its
     convex hull) and its caption."""
     mesh = make_shape(category, seed)
     mesh = mesh.convex_hull if hull else mesh
     g = torch.Generator().manual_seed(int(rng.integers(2**62)))
-    cams = []
+    cams, bounds = [], []
     for _ in range(config.views):  # one bound per view: the jitter varies within a shape
-        bound = stage1_like_bound(mesh, rng, config.margin, config.margin_jitter,
-                                  config.centre_jitter)
-        cam, k = orbit_cameras(bound, 1, g, size=config.resolution,
+        bounds.append(stage1_like_bound(mesh, rng, config.margin, config.margin_jitter,
+                                        config.centre_jitter))
+        cam, k = orbit_cameras(bounds[-1], 1, g, size=config.resolution,
                                fov_deg=object_fov(config.margin))
         cams.append(cam.numpy()[0])
     images = render_normal_views(mesh, np.stack(cams), k.numpy(), config.resolution,
-                                 config.supersample)  # one ray-casting scene for all views
+                                 config.supersample, bounds if config.nearness else None)
     caption = hull_caption(category) if hull else describe(category, seed)
     return np.round(images * 255).astype(np.uint8), caption
 

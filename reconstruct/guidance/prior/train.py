@@ -71,7 +71,7 @@ class PriorTrainConfig:
 
 @dataclass(frozen=True)
 class PriorData:
-    """Renders as the model sees them: images (C, S, V, R, R, 3) uint8, captions (C, S),
+    """Renders as the model sees them: images (C, S, V, R, R, 3 or 4) uint8, captions (C, S),
     categories (C,)."""
 
     images: np.ndarray
@@ -94,7 +94,7 @@ class PriorData:
 
 
 def to_model_space(images: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """uint8 (..., R, R, 3) renders -> float32 (..., 3, R, R) in [-1, 1]."""
+    """uint8 (..., R, R, K) renders -> float32 (..., K, R, R) in [-1, 1]."""
     x = torch.as_tensor(np.asarray(images), dtype=torch.float32) / 127.5 - 1.0
     return x.movedim(-1, -3)
 
@@ -139,13 +139,33 @@ def validation_loss(model: PriorModel, data: PriorData, shapes: slice, prompt: s
     return sum(errors) / per_t
 
 
+def widened(state: dict[str, torch.Tensor], target: dict[str, torch.Tensor]
+            ) -> dict[str, torch.Tensor]:
+    """``state`` of a UNet with fewer image channels, fitted to ``target``'s shapes: the
+    input convolution's new channels get zero weights (the old features are unchanged) and
+    the output's new channels ``target``'s (fresh, zero) rows."""
+    state = dict(state)
+    w_in, w_out, b_out = "unet.inp.weight", "unet.out.2.weight", "unet.out.2.bias"
+    c = state[w_in].shape[1]
+    state[w_in] = torch.cat([state[w_in], torch.zeros_like(target[w_in][:, c:])], 1)
+    state[w_out] = torch.cat([state[w_out], target[w_out][c:]], 0)
+    state[b_out] = torch.cat([state[b_out], target[b_out][c:]], 0)
+    return state
+
+
 def warm_start(model: PriorModel, init: PriorModel) -> None:
-    """Copy ``init``'s weights into ``model`` (same architecture); word embeddings go by word,
-    so a vocabulary that gained words keeps the known ones and the new ones their fresh init."""
-    if init.config != model.config:
+    """Copy ``init``'s weights into ``model`` (same architecture, or one with more image
+    channels: :func:`widened`); word embeddings go by word, so a vocabulary that gained words
+    keeps the known ones and the new ones their fresh init."""
+    narrow = dataclasses.replace(model.config.unet,
+                                 image_channels=init.config.unet.image_channels)
+    if dataclasses.replace(model.config, unet=narrow) != init.config \
+            or init.config.unet.image_channels > model.config.unet.image_channels:
         raise TactbenchError("the --init prior has another architecture than this training "
                              "run; start from scratch or pass a prior of the same config")
     state = dict(init.state_dict())
+    if init.config.unet.image_channels < model.config.unet.image_channels:
+        state = widened(state, model.state_dict())
     old = state.pop("text.embed.weight")
     rows = model.state_dict()["text.embed.weight"].clone()
     index = {w: i for i, w in enumerate(init.vocab.tokens)}
@@ -192,6 +212,10 @@ def train_prior(data: PriorData, cfg: PriorTrainConfig, out: str | os.PathLike,
     _make_folder(out)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
+    if data.images.shape[-1] != cfg.model.unet.image_channels:
+        raise TactbenchError(f"the training set has {data.images.shape[-1]} channels and the "
+                             f"model {cfg.model.unet.image_channels}; set the model's "
+                             "image_channels to the data's")
     model = PriorModel(cfg.model, data.vocabulary())
     if init is not None:
         warm_start(model, init)

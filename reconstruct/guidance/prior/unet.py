@@ -1,10 +1,11 @@
 """Small pixel-space epsilon-prediction UNet, conditioned on the timestep and a prompt vector.
 
-``(B, 3, H, W)`` noisy images in [-1, 1], ``(B,)`` integer timesteps and ``(B, cond_dim)`` prompt
-vectors -> predicted noise ``(B, 3, H, W)``. Levels halve the resolution (one per entry of
-``channels``); each level has ``blocks`` residual blocks whose GroupNorm output is modulated by
-the summed time + prompt embedding (scale and shift, as in improved DDPM); self-attention runs on
-the lowest resolution. H and W must be divisible by ``2 ** (len(channels) - 1)``.
+``(B, C, H, W)`` noisy images in [-1, 1] (C = ``image_channels``), ``(B,)`` integer timesteps and
+``(B, cond_dim)`` prompt vectors -> predicted noise ``(B, C, H, W)``. Levels halve the
+resolution (one per entry of ``channels``); each level has ``blocks`` residual blocks whose
+GroupNorm output is modulated by the summed time + prompt embedding (scale and shift, as in
+improved DDPM); self-attention runs on the lowest resolution. H and W must be divisible by
+``2 ** (len(channels) - 1)``.
 """
 
 from __future__ import annotations
@@ -20,11 +21,14 @@ from torch import Tensor, nn
 @dataclass(frozen=True)
 class UNetConfig:
     """Architecture. channels: width per level (32x32 input -> 32, 16, 8 px levels);
-    blocks: residual blocks per level; groups: GroupNorm groups."""
+    blocks: residual blocks per level; groups: GroupNorm groups; image_channels: channels of
+    the images (3: a normal map; 4: a normal map and its nearness, see
+    :func:`reconstruct.render.encode_nearness`)."""
 
     channels: tuple[int, ...] = (32, 64, 128)
     blocks: int = 1
     groups: int = 8
+    image_channels: int = 3
 
 
 def timestep_embedding(t: Tensor, dim: int) -> Tensor:
@@ -77,7 +81,7 @@ class UNet(nn.Module):
         emb = 4 * ch[0]
         self.time = nn.Sequential(nn.Linear(ch[0], emb), nn.SiLU(), nn.Linear(emb, emb))
         self.cond = nn.Sequential(nn.Linear(cond_dim, emb), nn.SiLU(), nn.Linear(emb, emb))
-        self.inp = nn.Conv2d(3, ch[0], 3, padding=1)
+        self.inp = nn.Conv2d(config.image_channels, ch[0], 3, padding=1)
         self.down = nn.ModuleList()
         skips = [ch[0]]
         c = ch[0]
@@ -99,7 +103,8 @@ class UNet(nn.Module):
                 c = width
             if level > 0:
                 self.up.append(nn.Upsample(scale_factor=2, mode="nearest"))
-        self.out = nn.Sequential(nn.GroupNorm(g, c), nn.SiLU(), nn.Conv2d(c, 3, 3, padding=1))
+        self.out = nn.Sequential(nn.GroupNorm(g, c), nn.SiLU(),
+                                 nn.Conv2d(c, config.image_channels, 3, padding=1))
         nn.init.zeros_(self.out[-1].weight)
         nn.init.zeros_(self.out[-1].bias)
 
