@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 from tactbench.errors import TactbenchError, named
 
-CFG_FORMS = ("threestudio", "standard")
+CFG_FORMS = ("threestudio", "standard", "csd")
 WEIGHTINGS = ("sds", "fantasia3d", "uniform")
 BACKENDS = ("prior", "sd", "none")
 
@@ -30,8 +30,10 @@ class SDSConfig:
     Attributes:
         guidance_scale: classifier-free guidance scale ``s`` (paper: 35, in the threestudio form).
         cfg_form: ``"threestudio"``: ``eps_text + s * (eps_text - eps_uncond)`` (what the paper's
-            threestudio code computes; equal to standard CFG with scale ``s + 1``), or
-            ``"standard"``: ``eps_uncond + s * (eps_text - eps_uncond)``.
+            threestudio code computes; equal to standard CFG with scale ``s + 1``),
+            ``"standard"``: ``eps_uncond + s * (eps_text - eps_uncond)``, or ``"csd"``
+            (classifier score distillation): ``s * (eps_text - eps_uncond)`` is the whole
+            gradient, without ``eps_uncond - eps`` (:mod:`reconstruct.guidance.sds`).
         weighting: ``w(t)`` as a function of ``alpha_bar = alphas_cumprod[t]``: ``"sds"``
             ``1 - alpha_bar``; ``"fantasia3d"`` ``sqrt(alpha_bar) * (1 - alpha_bar)``;
             ``"uniform"`` 1.

@@ -8,7 +8,10 @@ Conventions (threestudio's, which the TouchAnything code uses):
 * the noisy sample is ``x_t = sqrt(alpha_bar_t) x_0 + sqrt(1 - alpha_bar_t) eps`` (what
   ``DDPMScheduler.add_noise`` computes);
 * the loss is ``0.5 * ||z - sg(z - g)||^2 / B`` with ``g = w(t) (eps_hat - eps)``, so its gradient
-  w.r.t. the latents ``z`` is ``g / B``.
+  w.r.t. the latents ``z`` is ``g / B``; with ``cfg_form = "csd"`` (classifier score
+  distillation, Yu et al. 2023) ``g = w(t) s (eps_text - eps_uncond)``: the guidance term alone,
+  without the unconditional model's denoising residual ``eps_uncond - eps``, whose injected
+  noise makes most of a single draw's variance.
 
 Random draws inside :func:`score_distillation` happen in this order from one generator: the
 timesteps ``t`` (B,), then the noise ``eps`` (shape of the latents, float32).
@@ -170,10 +173,11 @@ def score_distillation(
         c_in = torch.cat([_expand(uncond, batch), _expand(cond, batch)])
         eps_pred = eps_model(x_in, torch.cat([t, t]), c_in).float()
     eps_uncond, eps_text = eps_pred.chunk(2)
-    eps_hat = cfg(eps_uncond, eps_text, config.guidance_scale, config.cfg_form)
     w = sds_weights(alpha_bar, config.weighting)
-
-    g = sds_grad(eps_hat, noise, w)
+    if config.cfg_form == "csd":  # the class direction alone: no noise term to average out
+        g = sds_grad(config.guidance_scale * (eps_text - eps_uncond), torch.zeros_like(noise), w)
+    else:
+        g = sds_grad(cfg(eps_uncond, eps_text, config.guidance_scale, config.cfg_form), noise, w)
     loss = _loss_from_grad(latents, g) * config.loss_scale
     grad_norm = float(g.norm()) * abs(config.loss_scale) / batch
     info = {

@@ -171,6 +171,27 @@ def test_score_distillation_generic_step_matches_formula() -> None:
     assert out.info["t_min"] == 50 and out.info["t_max"] == 500
 
 
+def test_csd_is_the_guidance_term_alone_without_the_noise() -> None:
+    """cfg_form "csd": the gradient is w s (eps_text - eps_uncond), whatever noise was drawn."""
+    alphas = torch.linspace(0.999, 0.01, 1000)
+
+    def eps_model(x_t: torch.Tensor, t: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        return 0.5 * x_t + c.view(-1, 1, 1, 1) * x_t.square()
+
+    config = SDSConfig(guidance_scale=3.0, weighting="sds", cfg_form="csd")
+    z = torch.randn(4, 2, 3, 3, generator=torch.Generator().manual_seed(5)).requires_grad_()
+    out = score_distillation(z, eps_model, alphas, torch.tensor([1.0]), torch.tensor([-1.0]),
+                             config, step=0, generator=torch.Generator().manual_seed(9))
+    out.loss.backward()
+    g = torch.Generator().manual_seed(9)
+    t = torch.randint(50, 501, (4,), generator=g)
+    ab = alphas[t].view(-1, 1, 1, 1)
+    x_t = ab.sqrt() * z.detach() + (1 - ab).sqrt() * torch.randn(z.shape, generator=g)
+    expected = (1 - ab) * 3.0 * (2 * x_t.square()) / 4  # eps_text - eps_uncond = 2 x_t^2
+    torch.testing.assert_close(z.grad, expected, rtol=1e-5, atol=1e-7)
+    assert out.info["cfg_form"] == "csd"
+
+
 def test_no_guidance_is_a_zero_loss_that_backpropagates() -> None:
     guid = make_guidance("none")
     assert isinstance(guid, NoGuidance) and isinstance(guid, Guidance) and guid.name == "none"
