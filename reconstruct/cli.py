@@ -99,7 +99,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         "data": {"file": str(args.data), "md5": _md5(args.data),
                  "command": f"tactbench prior render --out {Path(args.data).name} "
                             f"--shapes {data.images.shape[1]} --views {data.images.shape[2]} "
-                            f"--resolution {data.images.shape[3]}",
+                            f"--resolution {data.images.shape[3]}"
+                            + (" --nearness" if data.images.shape[-1] == 4 else ""),
                  "categories": list(data.categories),
                  "shapes_per_category": int(data.images.shape[1]),
                  "views_per_shape": int(data.images.shape[2]),
@@ -154,11 +155,14 @@ def _cmd_sample(args: argparse.Namespace) -> int:
             print(f"warning: the prior does not know the words {', '.join(unknown)} "
                   f"(they become <unk>) in {prompt!r}")
         g = torch.Generator().manual_seed(args.seed)
-        r = model.config.resolution
+        r, c = model.config.resolution, model.config.unet.image_channels
         with torch.no_grad():
             x = ddim_sample(model, model.embed([prompt]), model.embed([""]),
-                            model.alphas_cumprod, (args.n, 3, r, r), args.steps, args.scale, g)
-        rows.append(((x + 1) / 2).permute(0, 2, 3, 1).numpy())
+                            model.alphas_cumprod, (args.n, c, r, r), args.steps, args.scale, g)
+        x = (x + 1) / 2
+        if c == 4:  # the normal map, and beside it the nearness in grey
+            x = torch.cat([x[:, :3], x[:, 3:].expand(-1, 3, -1, -1)], dim=3)
+        rows.append(x.permute(0, 2, 3, 1).numpy())
     save_image_grid(np.stack(rows), args.prompt, args.out)
     print(f"wrote {args.out}: {len(rows)} prompt(s) x {args.n} samples")
     return 0
@@ -216,7 +220,8 @@ def add_prior_commands(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--seed", type=int, help="batches, prompts and noise")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=_cmd_train)
-    s = sub.add_parser("sample", help="draw normal maps for prompts into a PNG grid")
+    s = sub.add_parser("sample", help="draw normal maps (and nearness maps, for a prior that has "
+                       "them) for prompts into a PNG grid")
     s.add_argument("prompt", nargs="+", help='one or more prompts, e.g. "a bottle" "an airplane"')
     s.add_argument("--out", default="prior_samples.png", help="PNG file")
     s.add_argument("--n", type=int, default=8, help="samples per prompt")

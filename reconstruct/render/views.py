@@ -86,17 +86,18 @@ def encode_normal_map(normal_cam: Tensor, opacity: Tensor, normalize: bool = Tru
     return img.clamp(0.0, 1.0).permute(0, 3, 1, 2).contiguous()
 
 
-def encode_nearness(depth: Tensor, opacity: Tensor, cam_dist: Tensor, radius: Tensor | float
-                    ) -> Tensor:
+def encode_nearness(depth: Tensor, opacity: Tensor, cam_to_world: Tensor, centre: Any,
+                    radius: Any) -> Tensor:
     """(B,H,W) weight-composited ray distance ``sum w t`` and opacity -> (B,1,H,W) nearness in
-    [0, 1]: ``(D + R - t) / 2R`` composited over 0, with D (B,) each camera's distance to the
-    bound centre and R (scalar or (B,)) the bound radius, in metres. The front of the bound
-    sphere is 1, its centre 0.5, its back and the background 0; unlike a normal map it tells
-    a lid from a hollow below it.
+    [0, 1]: ``(D + R - t) / 2R`` composited over 0, where D is each camera's distance to the
+    bound centre and R the bound radius (metres; cam_to_world (B,4,4), centre (3,) or (B,3),
+    radius scalar or (B,)). The front of the bound sphere is 1, its centre 0.5, its back and
+    the background 0; unlike a normal map it tells a lid from a hollow below it.
     """
-    d = torch.as_tensor(cam_dist, dtype=depth.dtype).reshape(-1, 1, 1)
+    centre = torch.as_tensor(centre, dtype=depth.dtype)
+    d = torch.linalg.vector_norm(cam_to_world[:, :3, 3].to(depth.dtype) - centre, dim=-1)
     r = torch.as_tensor(radius, dtype=depth.dtype).reshape(-1, 1, 1)
-    q = (opacity * (d + r) - depth) / (2.0 * r)
+    q = (opacity * (d.reshape(-1, 1, 1) + r) - depth) / (2.0 * r)
     return q.clamp(0.0, 1.0)[:, None]
 
 
@@ -109,17 +110,24 @@ def render_normal_maps(
     config: NeuSConfig,
     bound: BoundLike,
     generator: torch.Generator | None = None,
+    nearness: bool = False,
 ) -> Tensor:
     """(B,3,size,size) float32 normal maps in [0,1] (contract encoding), differentiable.
 
     cam_to_world (B,4,4) OpenCV (e.g. from ``orbit_cameras``); intrinsics (3,3) for ``size``;
-    bound: the scene bound (``.centre``, ``.radius``) clipping the rays.
+    bound: the scene bound (``.centre``, ``.radius``) clipping the rays; nearness: a fourth
+    channel, :func:`encode_nearness` (for a prior that has one).
     """
     if size < 1:
         raise TactbenchError(f"normal-map size must be a positive number of pixels, got {size}")
     r = render_pinhole(field, cam_to_world, intrinsics, size, size, inv_s, config, bound,
                        generator)
-    return encode_normal_map(r["normal_cam"], r["opacity"], config.normalize_normals)
+    images = encode_normal_map(r["normal_cam"], r["opacity"], config.normalize_normals)
+    if not nearness:
+        return images
+    pose = as_f32(cam_to_world, "cam_to_world", (4, 4)).reshape(-1, 4, 4)
+    near = encode_nearness(r["depth"], r["opacity"], pose, bound.centre, float(bound.radius))
+    return torch.cat([images, near], 1)
 
 
 def render_depth_map(

@@ -34,7 +34,6 @@ from reconstruct.render import (
     pixel_footprint,
     render_pinhole,
 )
-from reconstruct.render.rays import as_f32
 from reconstruct.stage1.near_touches import touch_weight
 
 
@@ -67,9 +66,7 @@ def guidance_images(field: SDFField, bound: SceneBound, inv_s: Tensor, renderer:
     out = render_pinhole(view, cams, k, s, s, inv_s, renderer, bound, generator, tracer)
     images = encode_normal_map(out["normal_cam"], out["opacity"], renderer.normalize_normals)
     if nearness:
-        dist = torch.linalg.vector_norm(cams[:, :3, 3] - as_f32(bound.centre, "centre", (3,)),
-                                        dim=1)
-        near = encode_nearness(out["depth"], out["opacity"], dist, float(bound.radius))
+        near = encode_nearness(out["depth"], out["opacity"], cams, bound.centre, bound.radius)
         images = torch.cat([images, near], 1)
     near, far = views.touch_mask
     if touches is None or far <= 0:

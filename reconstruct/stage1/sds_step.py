@@ -37,6 +37,10 @@ class Guided:
     prompt: str
     config: GuidanceConfig
 
+    def nearness(self) -> bool:
+        """Whether the backend's prior sees a nearness channel besides the normal map."""
+        return getattr(self.backend, "channels", 3) == 4
+
     def takes_steps(self) -> bool:
         """Whether SDS acts at all (neither the config nor the backend is ``none``)."""
         return self.config.backend != "none" and getattr(self.backend, "name", "") != "none"
@@ -114,7 +118,6 @@ class SDSStep:
         self.touches = cKDTree(points) if cfg.views.touch_mask[1] > 0 else None
         self.tracer: GridSDF | None = None
         self.calls = 0
-        self.nearness = getattr(guided.backend, "channels", 3) == 4  # a prior that sees depth
         self.own_opt = None
         if cfg.lr_factor > 0:
             own = [{"params": grp["params"], "lr": grp["lr"]} for grp in groups]
@@ -135,7 +138,8 @@ class SDSStep:
         def backward() -> Any:
             inv_s = inv_s_from_variance(variance, bound.radius)
             images = guidance_images(field, bound, inv_s, self.renderer, views, self.margin,
-                                     generator, self.touches, self.tracer, self.nearness)
+                                     generator, self.touches, self.tracer,
+                                     self.guided.nearness())
             out = self.guided.backend(images, self.guided.prompt, step, generator)
             (cfg.weight * out.loss).backward()
             return out

@@ -1,6 +1,7 @@
 """Stage 2's guided views: orbit cameras of the current mesh, rasterised as normal maps in the
-stage-1 encoding (:func:`reconstruct.render.encode_normal_map`) for the guidance. A pixel is
-surface where its ray hits the mesh (opacity 1, no antialiasing), else background."""
+stage-1 encoding (:func:`reconstruct.render.encode_normal_map`) for the guidance, with the
+nearness map as a fourth channel for a prior that has one. A pixel is surface where its ray hits
+the mesh (opacity 1, no antialiasing), else background."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from torch import Tensor
 from reconstruct.geometry import SceneBound
 from reconstruct.render import (
     camera_normals,
+    encode_nearness,
     encode_normal_map,
     object_fov,
     orbit_cameras,
@@ -19,14 +21,21 @@ from reconstruct.render import (
 
 
 def mesh_normal_maps(verts: Tensor, faces: Tensor, bound: SceneBound, margin: float,
-                     count: int, size: int, generator: torch.Generator) -> Tensor:
+                     count: int, size: int, generator: torch.Generator,
+                     nearness: bool = False) -> Tensor:
     """(count, 3, size, size) normal maps in [0, 1] of the mesh ``verts`` (V, 3) metres /
     ``faces`` from ``count`` orbit cameras drawn from ``generator`` (as stage 1 draws them;
-    ``margin``: the bound's margin around the contact points, which sets the field of view)."""
+    ``margin``: the bound's margin around the contact points, which sets the field of view);
+    ``nearness``: a fourth channel, the nearness map (:func:`encode_nearness`)."""
     cams, k = orbit_cameras(bound, count, generator, size=size, fov_deg=object_fov(margin))
     rays = pinhole_rays(k, cams, size, size)
     hits = rasterise(verts, faces, rays.origins.double(), rays.directions.double())
     normal = hits.normal.reshape(count, size * size, 3)
     n_cam = camera_normals(cams[:, :3, :3].double(), normal)
     opacity = hits.hit.reshape(count, size, size).to(n_cam.dtype)
-    return encode_normal_map(n_cam.reshape(count, size, size, 3), opacity).float()
+    images = encode_normal_map(n_cam.reshape(count, size, size, 3), opacity).float()
+    if not nearness:
+        return images
+    depth = hits.t.reshape(count, size, size) * opacity
+    near = encode_nearness(depth, opacity, cams, bound.centre, bound.radius)
+    return torch.cat([images, near.float()], 1)

@@ -127,7 +127,7 @@ def _sds(model: DMTet, verts: Tensor, faces: Tensor, guided: Guided, bound: Scen
 
     def backward() -> Any:
         images = mesh_normal_maps(verts, faces, bound, margin, config.views, config.view_size,
-                                  g)
+                                  g, guided.nearness())
         out = guided.backend(images, guided.prompt, step, g)
         (config.weights.sds * out.loss).backward()
         return out

@@ -143,9 +143,9 @@ def render_normal_views(mesh: trimesh.Trimesh, cam_to_world: np.ndarray,
     rgb = np.where(mask[..., None], 0.5 * (n_cam + 1.0), 1.0).reshape(b, s, s, 3)
     if bounds is not None:
         t = np.where(mask, hit["t_hit"].numpy().reshape(b, s * s), 0.0).reshape(b, s, s)
-        dist = np.linalg.norm(cams[:, :3, 3].numpy() - [x.centre for x in bounds], axis=1)
         near = encode_nearness(torch.as_tensor(t), torch.as_tensor(mask.reshape(b, s, s) * 1.0),
-                               torch.as_tensor(dist), torch.as_tensor([x.radius for x in bounds]))
+                               cams, np.stack([x.centre for x in bounds]),
+                               [x.radius for x in bounds])
         rgb = np.concatenate([rgb, near.numpy().reshape(b, s, s, 1)], -1)
     c = rgb.shape[-1]
     rgb = rgb.reshape(b, size, supersample, size, supersample, c).mean(axis=(2, 4))

@@ -1,8 +1,8 @@
 """DDPM noise schedule, the training loss and a DDIM sampler for the embedded prior.
 
-Images are ``(B, 3, H, W)`` in [-1, 1] (normal maps mapped ``2 * rgb - 1``). The forward process
-is ``x_t = sqrt(a_t) x_0 + sqrt(1 - a_t) eps`` with ``a_t = alphas_cumprod[t]``, t in
-``[0, T)``; the model predicts ``eps``.
+Images are ``(B, C, H, W)`` in [-1, 1] (normal maps, and nearness maps, mapped ``2 * rgb - 1``).
+The forward process is ``x_t = sqrt(a_t) x_0 + sqrt(1 - a_t) eps`` with ``a_t =
+alphas_cumprod[t]``, t in ``[0, T)``; the model predicts ``eps``.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def denoising_loss(eps_model: EpsFn, x0: Tensor, cond: Tensor, alphas_cumprod: T
                    t: Tensor | None = None) -> Tensor:
     """Mean squared error of the predicted noise (the DDPM "simple" loss), t uniform unless given.
 
-    x0 (B, 3, H, W) in [-1, 1]; cond (B, D) prompt vectors. Differentiable w.r.t. the model.
+    x0 (B, C, H, W) in [-1, 1]; cond (B, D) prompt vectors. Differentiable w.r.t. the model.
     """
     b = x0.shape[0]
     if t is None:
@@ -57,7 +57,7 @@ def noise_errors(eps_model: EpsFn, x0: Tensor, cond: Tensor, alphas_cumprod: Ten
 def ddim_sample(eps_model: EpsFn, cond: Tensor, uncond: Tensor, alphas_cumprod: Tensor,
                 shape: tuple[int, int, int, int], steps: int = 50, guidance_scale: float = 3.0,
                 generator: torch.Generator | None = None) -> Tensor:
-    """Deterministic DDIM (eta 0) samples (B, 3, H, W) in [-1, 1] with classifier-free guidance.
+    """Deterministic DDIM (eta 0) samples (B, C, H, W) in [-1, 1] with classifier-free guidance.
 
     cond / uncond: (1 or B, D) prompt and null vectors; guidance_scale s: standard CFG
     ``eps_u + s (eps_c - eps_u)`` (s = 1: conditional only).

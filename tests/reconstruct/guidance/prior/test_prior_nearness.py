@@ -19,6 +19,7 @@ from reconstruct.render import (
     encode_nearness,
     object_fov,
     orbit_cameras,
+    render_normal_maps,
     render_pinhole,
 )
 from reconstruct.stage1.guided_views import guidance_images
@@ -40,13 +41,14 @@ class Sphere:
 
 
 def test_nearness_is_one_at_the_bound_front_half_at_its_centre_and_zero_behind():
-    dist = torch.tensor([3.0, 2.0])
+    cams = torch.eye(4).repeat(2, 1, 1)
+    cams[:, :3, 3] = torch.tensor([[1.0, 0.0, 3.0], [1.0, 2.0, 0.0]])  # 3 and 2 from the centre
     t = torch.tensor([[[2.0, 3.0, 4.0]], [[1.0, 2.0, 3.0]]])
-    q = encode_nearness(t, torch.ones_like(t), dist, 1.0)
+    q = encode_nearness(t, torch.ones_like(t), cams, [1.0, 0.0, 0.0], 1.0)
     assert q.shape == (2, 1, 1, 3)
-    np.testing.assert_allclose(q[:, 0, 0].numpy(), [[1.0, 0.5, 0.0]] * 2)
-    half = encode_nearness(t * 0.5, torch.full_like(t, 0.5), dist, 1.0)  # half opaque
-    np.testing.assert_allclose(half.numpy(), 0.5 * q.numpy())
+    np.testing.assert_allclose(q[:, 0, 0].numpy(), [[1.0, 0.5, 0.0]] * 2, atol=1e-6)
+    half = encode_nearness(t * 0.5, torch.full_like(t, 0.5), cams, [1.0, 0.0, 0.0], 1.0)
+    np.testing.assert_allclose(half.numpy(), 0.5 * q.numpy(), atol=1e-6)
 
 
 def test_training_nearness_matches_stage1_guidance_on_a_sphere():
@@ -58,8 +60,8 @@ def test_training_nearness_matches_stage1_guidance_on_a_sphere():
                             fov_deg=object_fov(1.5))
     ours = render_normal_views(mesh, cams.numpy(), k.numpy(), 32, 2, [bound] * 3)[..., 3]
     out = render_pinhole(Sphere(), cams, k, 32, 32, 2000.0, NeuSConfig(), bound)
-    dist = torch.linalg.vector_norm(cams[:, :3, 3] - torch.as_tensor(bound.centre).float(), dim=1)
-    theirs = encode_nearness(out["depth"], out["opacity"], dist, bound.radius)[:, 0].numpy()
+    theirs = render_normal_maps(Sphere(), cams, k, 32, 2000.0, NeuSConfig(), bound,
+                                nearness=True)[:, 3].numpy()
     expect = (bound.radius + 0.3) / (2 * bound.radius)
     np.testing.assert_allclose(ours[:, 15:17, 15:17], expect, atol=0.01)
     assert np.all(ours[:, 0, 0] == 0.0)  # background
@@ -98,3 +100,20 @@ def test_widened_warm_start_keeps_the_normal_channels_and_ignores_nearness_at_fi
     torch.testing.assert_close(eps_moved, eps_new)
     with pytest.raises(TactbenchError, match="architecture"):
         warm_start(tiny_model(0), new)  # four channels into three
+
+
+def test_stage2_mesh_views_carry_the_same_nearness():
+    """Stage 2's rasterised views of a sphere mesh: the fourth channel is stage 1's nearness
+    at the centre and 0 on the background."""
+    from reconstruct.geometry import SceneBound
+    from reconstruct.stage2.guided_views import mesh_normal_maps
+
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.3)
+    verts = torch.as_tensor(mesh.vertices, dtype=torch.float64)
+    faces = torch.as_tensor(mesh.faces, dtype=torch.int64)
+    bound = SceneBound(np.zeros(3), 0.45)
+    img = mesh_normal_maps(verts, faces, bound, 1.5, 2, 32, torch.Generator().manual_seed(0),
+                           nearness=True)
+    assert img.shape == (2, 4, 32, 32)
+    np.testing.assert_allclose(img[:, 3, 15:17, 15:17].numpy(), 0.75 / 0.9, atol=0.01)
+    assert float(img[:, 3, 0, 0].abs().max()) == 0.0

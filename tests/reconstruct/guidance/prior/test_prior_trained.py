@@ -30,9 +30,10 @@ def prior() -> PriorModel:
     return load_prior()
 
 
-def held_out_data() -> PriorData:
-    """4 views of the last two train seeds of every prior category."""
-    cfg = PriorDataConfig(views=4)
+def held_out_data(nearness: bool) -> PriorData:
+    """4 views of the last two train seeds of every prior category (``nearness``: with the
+    fourth channel, for a prior that has it)."""
+    cfg = PriorDataConfig(views=4, nearness=nearness)
     rng = np.random.default_rng(123)
     images, captions = [], []
     for cat in PRIOR_CATEGORIES:
@@ -43,8 +44,8 @@ def held_out_data() -> PriorData:
 
 
 @pytest.fixture(scope="module")
-def held_out() -> PriorData:
-    return held_out_data()
+def held_out(prior) -> PriorData:
+    return held_out_data(prior.config.unet.image_channels == 4)
 
 
 def test_held_out_denoising_error_is_low_and_far_below_the_untrained_model(prior, held_out):
@@ -103,7 +104,8 @@ def _sds_fit(prior: PriorModel, prompt: str, steps: int = 40) -> float:
     for step in range(steps):
         cams, k = orbit_cameras(_Bound, 4, g, size=32, elevation=(-30.0, 30.0),
                                 fov_deg=object_fov(1.5))
-        img = render_normal_maps(shape, cams, k, 32, 400.0, NeuSConfig(), _Bound, g)
+        img = render_normal_maps(shape, cams, k, 32, 400.0, NeuSConfig(), _Bound, g,
+                                 nearness=guid.channels == 4)
         opt.zero_grad()
         guid(img, prompt, step, g).loss.backward()
         opt.step()
