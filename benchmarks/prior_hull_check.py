@@ -8,7 +8,11 @@ than its hull. For each benchmark category and seed (train seeds no prior here w
 this renders 24 views of the shape and of its convex hull exactly as the prior's training data
 (the same cameras for both), and prints the prior's noise-prediction error (fixed noise, the
 same for both, mean over t = 100, 200, 300, 400, 600 of 1000) under the class prompt, and the
-hull's excess ``hull / shape - 1``: above 0 the prior prefers the real shape. With
+hull's excess ``hull / shape - 1``: above 0 the prior prefers the real shape. Hulls are simpler
+images and easier to denoise, so that error is a weak test; the ``cos`` columns are what SDS
+follows: the cosine between its mean descent direction on the hull's renders (CFG 1.5, t = 100
+to 400, 8 noise draws each) and the step from the hull's renders to the shape's, for the normal
+channels (``cos n``) and, for a prior that has it, the nearness channel (``cos q``). With
 ``--negative`` (e.g. "a convex hull of {prompt}", for a prior trained on hulls) it also prints
 the excess under that prompt, and the CFG direction's preference: how much more the class
 prompt lowers the error of the shape than that of the hull, relative to the negative prompt.
@@ -33,6 +37,7 @@ from reconstruct.guidance.prior.train import to_model_space
 from tactbench.shapes import CATEGORIES, PRIOR_PROMPTS
 
 TIMESTEPS = (100, 200, 300, 400, 600)
+DIRECTION_T = (100, 200, 300, 400)
 
 
 def noise_error(model, x0: torch.Tensor, prompt: str) -> float:
@@ -40,6 +45,29 @@ def noise_error(model, x0: torch.Tensor, prompt: str) -> float:
     cond = model.embed([prompt] * len(x0))
     return float(np.mean(noise_errors(model, x0, cond, model.alphas_cumprod, TIMESTEPS,
                                       torch.Generator().manual_seed(0))))
+
+
+@torch.no_grad()
+def sds_direction_cos(model, hull: torch.Tensor, shape: torch.Tensor, prompt: str,
+                      scale: float = 1.5, draws: int = 8) -> list[float]:
+    """Cosine between the mean SDS descent direction on the hull's renders (``x0hat - x0`` at
+    CFG ``scale``, over ``draws`` noise draws at each of DIRECTION_T) and ``shape - hull``: for
+    the normal channels, then (a prior with four) the nearness channel."""
+    cond, uncond = model.embed([prompt] * len(hull)), model.embed([""] * len(hull))
+    g, d = torch.Generator().manual_seed(0), torch.zeros_like(hull)
+    for t in DIRECTION_T:
+        a = model.alphas_cumprod[t]
+        tt = torch.full((len(hull),), t)
+        for _ in range(draws):
+            n = torch.randn(hull.shape, generator=g)
+            x_t = a.sqrt() * hull + (1 - a).sqrt() * n
+            e_u, e_c = model(x_t, tt, uncond), model(x_t, tt, cond)
+            d += (n - e_u - scale * (e_c - e_u)) * ((1 - a) / a).sqrt()
+    out = []
+    for ch in (slice(0, 3), slice(3, None))[: 2 if hull.shape[1] == 4 else 1]:
+        a, b = d[:, ch].reshape(-1), (shape - hull)[:, ch].reshape(-1)
+        out.append(float(a @ b / (a.norm() * b.norm())))
+    return out
 
 
 def renders(category: str, seed: int, hull: bool, nearness: bool) -> torch.Tensor:
@@ -60,7 +88,8 @@ def main() -> None:
     torch.set_num_threads(1)
     model = load_prior(args.weights)
     nearness = model.config.unet.image_channels == 4
-    head = f"{'category':10s} {'shape':>8s} {'hull':>8s} {'excess':>8s}"
+    head = f"{'category':10s} {'shape':>8s} {'hull':>8s} {'excess':>8s} {'cos n':>6s}"
+    head += f" {'cos q':>6s}" if nearness else ""
     if args.negative:
         head += f" {'neg: shape':>11s} {'hull':>8s} {'excess':>8s} {'cfg pref':>9s}"
     print(head)
@@ -69,20 +98,24 @@ def main() -> None:
         prompt, vals = PRIOR_PROMPTS[cat], []
         for seed in (int(s) for s in args.seeds.split(",")):
             shape, hull = renders(cat, seed, False, nearness), renders(cat, seed, True, nearness)
-            v = [noise_error(model, shape, prompt), noise_error(model, hull, prompt)]
+            v = [noise_error(model, shape, prompt), noise_error(model, hull, prompt),
+                 *sds_direction_cos(model, hull, shape, prompt)]
             if args.negative:
                 neg = negative_prompt(args.negative, prompt)
                 v += [noise_error(model, shape, neg), noise_error(model, hull, neg)]
             vals.append(v)
         m = np.mean(vals, axis=0)
         rows.append(m)
-        line = f"{cat:10s} {m[0]:8.5f} {m[1]:8.5f} {m[1] / m[0] - 1:+8.1%}"
+        k = 4 if nearness else 3  # the negative prompt's columns follow the cosines
+        line = f"{cat:10s} {m[0]:8.5f} {m[1]:8.5f} {m[1] / m[0] - 1:+8.1%} " + " ".join(
+            f"{c:+6.3f}" for c in m[2:k])
         if args.negative:  # CFG moves along eps_text - eps_neg: does it favour the shape?
-            pref = (m[2] - m[0]) / m[2] - (m[3] - m[1]) / m[3]
-            line += f" {m[2]:11.5f} {m[3]:8.5f} {m[3] / m[2] - 1:+8.1%} {pref:+9.1%}"
+            pref = (m[k] - m[0]) / m[k] - (m[k + 1] - m[1]) / m[k + 1]
+            line += f" {m[k]:11.5f} {m[k + 1]:8.5f} {m[k + 1] / m[k] - 1:+8.1%} {pref:+9.1%}"
         print(line, flush=True)
     m = np.mean(rows, axis=0)
-    print(f"{'mean':10s} {m[0]:8.5f} {m[1]:8.5f} {m[1] / m[0] - 1:+8.1%}")
+    print(f"{'mean':10s} {m[0]:8.5f} {m[1]:8.5f} {m[1] / m[0] - 1:+8.1%} " + " ".join(
+        f"{c:+6.3f}" for c in m[2:4 if nearness else 3]))
 
 
 if __name__ == "__main__":
