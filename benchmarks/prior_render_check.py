@@ -41,16 +41,17 @@ TIMESTEPS = (50, 150, 300)
 
 
 def noise_error(model, images: torch.Tensor, prompt: str) -> list[float]:
-    """Noise MSE of ``model`` on (B, 3, H, W) [0, 1] images at each of TIMESTEPS."""
+    """Noise MSE of ``model`` on (B, C, H, W) [0, 1] images at each of TIMESTEPS."""
     x0 = images.float() * 2 - 1
     cond = model.embed([prompt] * len(x0))
     return noise_errors(model, x0, cond, model.alphas_cumprod, TIMESTEPS,
                         torch.Generator().manual_seed(0))
 
 
-def object_renders(rec, sensor, px: float, views: int, size: int = 32
+def object_renders(rec, sensor, px: float, views: int, size: int = 32, nearness: bool = False
                    ) -> dict[str, torch.Tensor]:
-    """The five renders of the module docstring, (views, 3, size, size) each."""
+    """The five renders of the module docstring, (views, 3, size, size) each (``nearness``:
+    with the fourth channel, for a prior that has it)."""
     cfg = TactileOnlyConfig.profile("cpu-fast").stage1
     obs = TactileOnlyMethod().observe(rec.touches, sensor, "oracle")
     field, bound, hist = fit_stage1(obs, cfg, 0)
@@ -63,10 +64,11 @@ def object_renders(rec, sensor, px: float, views: int, size: int = 32
     for name, p in (("stage1", 0.0), (f"stage1 px={px:g}", px)):
         with torch.no_grad():
             out[name] = render_normal_maps(guidance_view(field, fov, size, p), cams, k, size,
-                                           inv_s, neus, bound)
+                                           inv_s, neus, bound, nearness=nearness)
     for name, m, ss in (("fitted mesh ss2", fitted, 2), ("fitted mesh ss1", fitted, 1),
                         ("ground truth ss2", rec.mesh_world(), 2)):
-        imgs = render_normal_views(m, cams.numpy(), k.numpy(), size, ss)
+        imgs = render_normal_views(m, cams.numpy(), k.numpy(), size, ss,
+                                   [bound] * views if nearness else None)
         out[name] = torch.from_numpy(imgs).permute(0, 3, 1, 2)
     return out
 
@@ -85,7 +87,8 @@ def main() -> None:
     for obj in args.objects.split(","):
         with open_dataset(args.data) as ds:
             rec, sensor = ds.read(obj, 20), ds.sensor
-        for name, imgs in object_renders(rec, sensor, args.px, args.views).items():
+        near = model.config.unet.image_channels == 4
+        for name, imgs in object_renders(rec, sensor, args.px, args.views, nearness=near).items():
             errs = noise_error(model, imgs, rec.prompt)
             print(f"| {obj} | {name} | " + " | ".join(f"{e:.4f}" for e in errs) + " |",
                   flush=True)

@@ -3,6 +3,7 @@
     tactbench generate --shapes ci --touches 40 --out /tmp/ci40.h5
     python benchmarks/stage1_speed.py --data /tmp/ci40.h5 [--object bottle-0000] [--touches 20]
         [--threads 1] [--steps 30] [--cases step,guided,prior,object,touchanything]
+        [--prior-weights PRIOR.pt]
 
 Cases (cpu-fast profile of ``tactile-only`` / ``touchanything``, 20 touches of GelSight Mini
 240x320 images, one torch thread unless --threads):
@@ -72,6 +73,8 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--cases", default="step,guided,prior,object,touchanything")
+    ap.add_argument("--prior-weights", default=None,
+                    help="prior.pt for the prior and touchanything cases (default: the shipped)")
     args = ap.parse_args()
     if not os.path.exists(args.data):
         print(f"{args.data} not found; make it with: tactbench generate --shapes ci --touches 40 "
@@ -97,7 +100,8 @@ def main() -> int:
             print(f"guided  + 4 views 64x64 normal maps + SDS (tiny SD): "
                   f"{statistics.median(t):.3f} s/step (min {min(t):.3f}, {len(t)} steps)")
         if "prior" in cases:
-            guidance = dataclasses.replace(TouchAnythingConfig().guidance, start=0)
+            guidance = dataclasses.replace(TouchAnythingConfig().guidance, start=0,
+                                           prior_weights=args.prior_weights)
             guided = Guided(build_guidance(guidance), rec.prompt, guidance)
             t = step_times(obs, guided, fast, max(args.steps // 3, 5))
             print(f"prior   + {guidance.views.count} views {guidance.views.size}x"
@@ -106,7 +110,7 @@ def main() -> int:
     if "object" in cases:
         time_tactile_only(obs, rec.prompt)
     if "touchanything" in cases:
-        time_touchanything(obs, rec.prompt)
+        time_touchanything(obs, rec.prompt, args.prior_weights)
     return 0
 
 
@@ -123,10 +127,14 @@ def time_tactile_only(obs: TactileObservations, prompt: str) -> None:
           f"meshing {total - fit:.1f} s); load average {os.getloadavg()[0]:.2f}")
 
 
-def time_touchanything(obs: TactileObservations, prompt: str) -> None:
-    """Print one cpu-fast ``touchanything`` object's seconds (stage 1, stage 2, total)."""
+def time_touchanything(obs: TactileObservations, prompt: str, weights: str | None) -> None:
+    """Print one cpu-fast ``touchanything`` object's seconds (stage 1, stage 2, total) with the
+    prior ``weights`` (None: the shipped one)."""
+    cfg = TouchAnythingConfig()
+    cfg = dataclasses.replace(cfg, guidance=dataclasses.replace(cfg.guidance,
+                                                                prior_weights=weights))
     start = time.perf_counter()
-    mesh = TouchAnythingMethod().reconstruct(obs, prompt, 0, TouchAnythingConfig())
+    mesh = TouchAnythingMethod().reconstruct(obs, prompt, 0, cfg)
     total = time.perf_counter() - start
     s1 = mesh.metadata["stage1"]["seconds_fit"]
     s2 = mesh.metadata.get("stage2", {}).get("seconds", 0.0)
