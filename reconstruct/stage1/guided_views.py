@@ -51,13 +51,14 @@ def guidance_images(field: SDFField, bound: SceneBound, inv_s: Tensor, renderer:
                     views: ViewConfig, margin: float, generator: torch.Generator,
                     touches: cKDTree | None = None, tracer: SDFLike | None = None,
                     nearness: bool = False) -> Tensor:
-    """(views.count, 3, S, S) normal maps of ``field`` for the guidance (module docstring).
+    """(views.count, 3, S, S) normal maps of ``field`` for the guidance (module docstring);
+    (views.count, 4, S, S) with ``nearness``.
 
     ``margin``: the bound's margin around the contact points (sets the field of view);
     ``touches``: a KD-tree of the contact points (needed for the touch mask); ``tracer``: what
     the sphere tracing reads (e.g. a :class:`~reconstruct.geometry.GridSDF` of ``field``);
     ``nearness``: a fourth channel, the nearness map (``encode_nearness``), for a prior that
-    sees depth.
+    sees depth (the touch mask applies to it too).
     """
     fov = object_fov(margin)
     s = views.size

@@ -26,7 +26,8 @@ def mesh_normal_maps(verts: Tensor, faces: Tensor, bound: SceneBound, margin: fl
     """(count, 3, size, size) normal maps in [0, 1] of the mesh ``verts`` (V, 3) metres /
     ``faces`` from ``count`` orbit cameras drawn from ``generator`` (as stage 1 draws them;
     ``margin``: the bound's margin around the contact points, which sets the field of view);
-    ``nearness``: a fourth channel, the nearness map (:func:`encode_nearness`)."""
+    ``nearness``: a fourth channel, the nearness map (:func:`encode_nearness`): (count, 4,
+    size, size)."""
     cams, k = orbit_cameras(bound, count, generator, size=size, fov_deg=object_fov(margin))
     rays = pinhole_rays(k, cams, size, size)
     hits = rasterise(verts, faces, rays.origins.double(), rays.directions.double())

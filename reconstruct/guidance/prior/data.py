@@ -116,12 +116,13 @@ def stage1_like_bound(mesh: trimesh.Trimesh, rng: np.random.Generator, margin: f
 
 def render_normal_views(mesh: trimesh.Trimesh, cam_to_world: np.ndarray,
                         intrinsics: np.ndarray, size: int, supersample: int = 1,
-                        bounds: list[_Bound] | None = None) -> np.ndarray:
+                        bounds: list | None = None) -> np.ndarray:
     """(B, size, size, 3) float32 normal maps in [0, 1] of ``mesh`` (stage-1 encoding).
 
     cam_to_world (B, 4, 4) OpenCV; intrinsics (3, 3) for ``size``. Face normals, two-sided
     towards the camera; pixels average ``supersample^2`` rays. ``bounds``: each view's scene
-    bound; given, a fourth channel holds the nearness (``encode_nearness``, stage 1's too).
+    bound (``.centre``, ``.radius``); given, a fourth channel holds the nearness
+    (``encode_nearness``, as stage 1 renders it): (B, size, size, 4).
     """
     cams = torch.as_tensor(np.asarray(cam_to_world), dtype=torch.float32)
     b, s = cams.shape[0], size * supersample
