@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812 - the usual alias
 from torch import Tensor
@@ -94,7 +95,7 @@ def encode_nearness(depth: Tensor, opacity: Tensor, cam_to_world: Tensor, centre
     radius scalar or (B,)). The front of the bound sphere is 1, its centre 0.5, its back and
     the background 0; unlike a normal map it tells a lid from a hollow below it.
     """
-    centre = torch.as_tensor(centre, dtype=depth.dtype)
+    centre = torch.as_tensor(np.array(centre, dtype=np.float64), dtype=depth.dtype)  # a copy
     d = torch.linalg.vector_norm(cam_to_world[:, :3, 3].to(depth.dtype) - centre, dim=-1)
     r = torch.as_tensor(radius, dtype=depth.dtype).reshape(-1, 1, 1)
     q = (opacity * (d.reshape(-1, 1, 1) + r) - depth) / (2.0 * r)

@@ -4,6 +4,7 @@ stage 1's, and a 3-channel prior widened to four."""
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -49,6 +50,11 @@ def test_nearness_is_one_at_the_bound_front_half_at_its_centre_and_zero_behind()
     np.testing.assert_allclose(q[:, 0, 0].numpy(), [[1.0, 0.5, 0.0]] * 2, atol=1e-6)
     half = encode_nearness(t * 0.5, torch.full_like(t, 0.5), cams, [1.0, 0.0, 0.0], 1.0)
     np.testing.assert_allclose(half.numpy(), 0.5 * q.numpy(), atol=1e-6)
+    frozen = np.array([1.0, 0.0, 0.0])
+    frozen.setflags(write=False)  # as a SceneBound's centre: no warning, the same values
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        torch.testing.assert_close(encode_nearness(t, torch.ones_like(t), cams, frozen, 1.0), q)
 
 
 def test_training_nearness_matches_stage1_guidance_on_a_sphere():
