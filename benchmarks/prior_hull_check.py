@@ -34,6 +34,7 @@ from reconstruct.guidance.prior import load_prior
 from reconstruct.guidance.prior.data import PriorDataConfig, render_shape_views
 from reconstruct.guidance.prior.diffusion import noise_errors
 from reconstruct.guidance.prior.train import to_model_space
+from reconstruct.guidance.sds import cfg
 from tactbench.shapes import CATEGORIES, PRIOR_PROMPTS
 
 TIMESTEPS = (100, 200, 300, 400, 600)
@@ -62,7 +63,7 @@ def sds_direction_cos(model, hull: torch.Tensor, shape: torch.Tensor, prompt: st
             n = torch.randn(hull.shape, generator=g)
             x_t = a.sqrt() * hull + (1 - a).sqrt() * n
             e_u, e_c = model(x_t, tt, uncond), model(x_t, tt, cond)
-            d += (n - e_u - scale * (e_c - e_u)) * ((1 - a) / a).sqrt()
+            d += (n - cfg(e_u, e_c, scale, "standard")) * ((1 - a) / a).sqrt()
     out = []
     for ch in (slice(0, 3), slice(3, None))[: 2 if hull.shape[1] == 4 else 1]:
         a, b = d[:, ch].reshape(-1), (shape - hull)[:, ch].reshape(-1)
@@ -87,7 +88,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     model = load_prior(args.weights)
-    nearness = model.config.unet.image_channels == 4
+    nearness = model.config.nearness
     head = f"{'category':10s} {'shape':>8s} {'hull':>8s} {'excess':>8s} {'cos n':>6s}"
     head += f" {'cos q':>6s}" if nearness else ""
     if args.negative:

@@ -87,8 +87,8 @@ def main() -> None:
     for obj in args.objects.split(","):
         with open_dataset(args.data) as ds:
             rec, sensor = ds.read(obj, 20), ds.sensor
-        near = model.config.unet.image_channels == 4
-        for name, imgs in object_renders(rec, sensor, args.px, args.views, nearness=near).items():
+        for name, imgs in object_renders(rec, sensor, args.px, args.views,
+                                         nearness=model.config.nearness).items():
             errs = noise_error(model, imgs, rec.prompt)
             print(f"| {obj} | {name} | " + " | ".join(f"{e:.4f}" for e in errs) + " |",
                   flush=True)

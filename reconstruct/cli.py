@@ -160,7 +160,7 @@ def _cmd_sample(args: argparse.Namespace) -> int:
             x = ddim_sample(model, model.embed([prompt]), model.embed([""]),
                             model.alphas_cumprod, (args.n, c, r, r), args.steps, args.scale, g)
         x = (x + 1) / 2
-        if c == 4:  # the normal map, and beside it the nearness in grey
+        if model.config.nearness:  # the normal map, and beside it the nearness in grey
             x = torch.cat([x[:, :3], x[:, 3:].expand(-1, 3, -1, -1)], dim=3)
         rows.append(x.permute(0, 2, 3, 1).numpy())
     save_image_grid(np.stack(rows), args.prompt, args.out)

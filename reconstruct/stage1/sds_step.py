@@ -39,7 +39,7 @@ class Guided:
 
     def nearness(self) -> bool:
         """Whether the backend's prior sees a nearness channel besides the normal map."""
-        return getattr(self.backend, "channels", 3) == 4
+        return bool(getattr(self.backend, "nearness", False))
 
     def takes_steps(self) -> bool:
         """Whether SDS acts at all (neither the config nor the backend is ``none``)."""

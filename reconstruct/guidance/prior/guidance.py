@@ -1,7 +1,7 @@
 """``PriorGuidance``: score distillation from the embedded prior (``--guidance prior``).
 
 Same interface as the Stable Diffusion backend: normal maps (B, 3, H, W) in [0, 1] (for a prior
-trained with ``--nearness``, ``channels`` 4: with the nearness map as a fourth) are resized
+trained with ``--nearness``, ``nearness`` True: with the nearness map as a fourth) are resized
 to the prior's resolution (area averaging, differentiable), mapped to [-1, 1] and passed to
 :func:`reconstruct.guidance.sds.score_distillation` with the prior's UNet as the noise model,
 the prompt vector as the condition and the empty-prompt vector as the unconditional input.
@@ -41,7 +41,7 @@ class PriorGuidance:
         self.negative = negative
         self.model = model.eval() if model is not None else load_prior(weights)
         self.model.requires_grad_(False)
-        self.channels = self.model.config.unet.image_channels  # 4: normal map + nearness
+        self.nearness = self.model.config.nearness  # the views carry a fourth channel
         self.config = config or SDSConfig.preset("cpu-fast")
         self._cond: dict[str, Tensor] = {}
 

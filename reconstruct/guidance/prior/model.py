@@ -38,6 +38,11 @@ class PriorConfig:
     text_layers: int = 2
     timesteps: int = 1000
 
+    @property
+    def nearness(self) -> bool:
+        """Whether the images carry the nearness channel besides the normal map (4 channels)."""
+        return self.unet.image_channels == 4
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 

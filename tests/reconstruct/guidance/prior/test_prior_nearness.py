@@ -87,7 +87,8 @@ def test_guided_views_carry_nearness_for_a_four_channel_prior():
                           nearness=True)
     assert img.shape == (2, 4, 32, 32)
     np.testing.assert_allclose(img[:, 3, 15:17, 15:17].numpy(), 0.75 / 0.9, atol=0.01)
-    assert PriorGuidance(model=PriorModel(WIDE, VOCAB)).channels == 4
+    assert PriorGuidance(model=PriorModel(WIDE, VOCAB)).nearness
+    assert not PriorGuidance(model=tiny_model(0)).nearness
 
 
 def test_widened_warm_start_keeps_the_normal_channels_and_ignores_nearness_at_first():

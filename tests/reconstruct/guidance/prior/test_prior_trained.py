@@ -45,7 +45,7 @@ def held_out_data(nearness: bool) -> PriorData:
 
 @pytest.fixture(scope="module")
 def held_out(prior) -> PriorData:
-    return held_out_data(prior.config.unet.image_channels == 4)
+    return held_out_data(prior.config.nearness)
 
 
 def test_held_out_denoising_error_is_low_and_far_below_the_untrained_model(prior, held_out):
@@ -105,7 +105,7 @@ def _sds_fit(prior: PriorModel, prompt: str, steps: int = 40) -> float:
         cams, k = orbit_cameras(_Bound, 4, g, size=32, elevation=(-30.0, 30.0),
                                 fov_deg=object_fov(1.5))
         img = render_normal_maps(shape, cams, k, 32, 400.0, NeuSConfig(), _Bound, g,
-                                 nearness=guid.channels == 4)
+                                 nearness=guid.nearness)
         opt.zero_grad()
         guid(img, prompt, step, g).loss.backward()
         opt.step()
