@@ -102,6 +102,21 @@ def encode_nearness(depth: Tensor, opacity: Tensor, cam_to_world: Tensor, centre
     return q.clamp(0.0, 1.0)[:, None]
 
 
+def encode_views(normal_cam: Tensor, opacity: Tensor, depth: Tensor, cam_to_world: Tensor,
+                 bound: BoundLike, normalize: bool = True, nearness: bool = False) -> Tensor:
+    """What guidance sees of a render: the (B,3,H,W) normal map of :func:`encode_normal_map`,
+    with ``nearness`` also :func:`encode_nearness` as a fourth channel (B,4,H,W).
+
+    normal_cam (B,H,W,3), opacity and depth (``sum w t``) (B,H,W), cam_to_world (B,4,4),
+    bound: ``.centre`` and ``.radius``.
+    """
+    images = encode_normal_map(normal_cam, opacity, normalize)
+    if not nearness:
+        return images
+    near = encode_nearness(depth, opacity, cam_to_world, bound.centre, bound.radius)
+    return torch.cat([images, near.to(images.dtype)], 1)
+
+
 def render_normal_maps(
     field: SDFLike,
     cam_to_world: Any,
@@ -123,12 +138,9 @@ def render_normal_maps(
         raise TactbenchError(f"normal-map size must be a positive number of pixels, got {size}")
     r = render_pinhole(field, cam_to_world, intrinsics, size, size, inv_s, config, bound,
                        generator)
-    images = encode_normal_map(r["normal_cam"], r["opacity"], config.normalize_normals)
-    if not nearness:
-        return images
     pose = as_f32(cam_to_world, "cam_to_world", (4, 4)).reshape(-1, 4, 4)
-    near = encode_nearness(r["depth"], r["opacity"], pose, bound.centre, float(bound.radius))
-    return torch.cat([images, near], 1)
+    return encode_views(r["normal_cam"], r["opacity"], r["depth"], pose, bound,
+                        config.normalize_normals, nearness)
 
 
 def render_depth_map(

@@ -26,8 +26,7 @@ from reconstruct.guidance import ViewConfig
 from reconstruct.render import (
     NeuSConfig,
     SDFLike,
-    encode_nearness,
-    encode_normal_map,
+    encode_views,
     object_fov,
     orbit_cameras,
     pinhole_rays,
@@ -65,10 +64,8 @@ def guidance_images(field: SDFField, bound: SceneBound, inv_s: Tensor, renderer:
     cams, k = orbit_cameras(bound, views.count, generator, size=s, fov_deg=fov)
     view = guidance_view(field, fov, s, views.normal_px)
     out = render_pinhole(view, cams, k, s, s, inv_s, renderer, bound, generator, tracer)
-    images = encode_normal_map(out["normal_cam"], out["opacity"], renderer.normalize_normals)
-    if nearness:
-        near = encode_nearness(out["depth"], out["opacity"], cams, bound.centre, bound.radius)
-        images = torch.cat([images, near], 1)
+    images = encode_views(out["normal_cam"], out["opacity"], out["depth"], cams, bound,
+                          renderer.normalize_normals, nearness)
     near, far = views.touch_mask
     if touches is None or far <= 0:
         return images

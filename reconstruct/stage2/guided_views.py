@@ -11,8 +11,7 @@ from torch import Tensor
 from reconstruct.geometry import SceneBound
 from reconstruct.render import (
     camera_normals,
-    encode_nearness,
-    encode_normal_map,
+    encode_views,
     object_fov,
     orbit_cameras,
     pinhole_rays,
@@ -34,9 +33,6 @@ def mesh_normal_maps(verts: Tensor, faces: Tensor, bound: SceneBound, margin: fl
     normal = hits.normal.reshape(count, size * size, 3)
     n_cam = camera_normals(cams[:, :3, :3].double(), normal)
     opacity = hits.hit.reshape(count, size, size).to(n_cam.dtype)
-    images = encode_normal_map(n_cam.reshape(count, size, size, 3), opacity).float()
-    if not nearness:
-        return images
     depth = hits.t.reshape(count, size, size) * opacity
-    near = encode_nearness(depth, opacity, cams, bound.centre, bound.radius)
-    return torch.cat([images, near.float()], 1)
+    return encode_views(n_cam.reshape(count, size, size, 3), opacity, depth, cams, bound,
+                        nearness=nearness).float()
