@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from analytic_touches import TrueSphere
 from tiny_prior import TINY, VOCAB, tiny_model
 
 from reconstruct.guidance.prior import PriorGuidance, PriorModel
@@ -27,18 +28,6 @@ from reconstruct.stage1.guided_views import guidance_images
 from tactbench.errors import TactbenchError
 
 WIDE = dataclasses.replace(TINY, unet=dataclasses.replace(TINY.unet, image_channels=4))
-
-
-class Sphere:
-    """An exact sphere of radius 0.3 at the origin, as the renderers read a field."""
-
-    fd_eps = 1e-3
-
-    def sdf(self, x):
-        return x.norm(dim=-1) - 0.3
-
-    def sdf_and_normal(self, x):
-        return self.sdf(x), torch.nn.functional.normalize(x, dim=-1)
 
 
 def test_nearness_is_one_at_the_bound_front_half_at_its_centre_and_zero_behind():
@@ -65,8 +54,8 @@ def test_training_nearness_matches_stage1_guidance_on_a_sphere():
     cams, k = orbit_cameras(bound, 3, torch.Generator().manual_seed(0), size=32,
                             fov_deg=object_fov(1.5))
     ours = render_normal_views(mesh, cams.numpy(), k.numpy(), 32, 2, [bound] * 3)[..., 3]
-    out = render_pinhole(Sphere(), cams, k, 32, 32, 2000.0, NeuSConfig(), bound)
-    theirs = render_normal_maps(Sphere(), cams, k, 32, 2000.0, NeuSConfig(), bound,
+    out = render_pinhole(TrueSphere(0.3), cams, k, 32, 32, 2000.0, NeuSConfig(), bound)
+    theirs = render_normal_maps(TrueSphere(0.3), cams, k, 32, 2000.0, NeuSConfig(), bound,
                                 nearness=True)[:, 3].numpy()
     expect = (bound.radius + 0.3) / (2 * bound.radius)
     np.testing.assert_allclose(ours[:, 15:17, 15:17], expect, atol=0.01)
@@ -82,7 +71,7 @@ def test_guided_views_carry_nearness_for_a_four_channel_prior():
     from reconstruct.render import get_profile
 
     bound = SceneBound(np.zeros(3), 0.45)
-    img = guidance_images(Sphere(), bound, torch.tensor(2000.0), get_profile("cpu-fast"),
+    img = guidance_images(TrueSphere(0.3), bound, torch.tensor(2000.0), get_profile("cpu-fast"),
                           ViewConfig(count=2, size=32), 1.5, torch.Generator().manual_seed(0),
                           nearness=True)
     assert img.shape == (2, 4, 32, 32)
