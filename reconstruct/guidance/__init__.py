@@ -28,6 +28,7 @@ from reconstruct.guidance.none import NoGuidance
 from reconstruct.guidance.sds import (
     anneal_fraction,
     cfg,
+    denoised_eps,
     sample_timesteps,
     score_distillation,
     sds_grad,
@@ -58,6 +59,7 @@ __all__ = [
     "anneal_fraction",
     "build_guidance",
     "cfg",
+    "denoised_eps",
     "load_sd_components",
     "make_guidance",
     "sample_timesteps",

@@ -155,11 +155,12 @@ def widened(state: dict[str, torch.Tensor], target: dict[str, torch.Tensor]
 
 def warm_start(model: PriorModel, init: PriorModel) -> None:
     """Copy ``init``'s weights into ``model`` (same architecture, or one with more image
-    channels: :func:`widened`); word embeddings go by word, so a vocabulary that gained words
+    channels: :func:`widened`, or another image side: no weight depends on it); word embeddings go by word, so a vocabulary that gained words
     keeps the known ones and the new ones their fresh init."""
     narrow = dataclasses.replace(model.config.unet,
                                  image_channels=init.config.unet.image_channels)
-    if dataclasses.replace(model.config, unet=narrow) != init.config \
+    if dataclasses.replace(model.config, unet=narrow,
+                           resolution=init.config.resolution) != init.config \
             or init.config.unet.image_channels > model.config.unet.image_channels:
         raise TactbenchError("the --init prior has another architecture than this training "
                              "run; start from scratch or pass a prior of the same config")
