@@ -72,8 +72,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     data = PriorData.load(args.data)
     init = load_prior(args.init) if args.init else None
     base = PriorTrainConfig().model  # the architecture, with the data's side and channels
-    model = dataclasses.replace(base, resolution=int(data.images.shape[3]), unet=dataclasses.replace(
-        base.unet, image_channels=int(data.images.shape[-1])))
+    model = dataclasses.replace(
+        base, resolution=int(data.images.shape[3]),
+        unet=dataclasses.replace(base.unet, image_channels=int(data.images.shape[-1])))
     cfg = PriorTrainConfig(model=model, **given(args, "steps", "batch", "lr", "threads", "seed"))
     out = Path(args.out) if args.out else default_weights()
     bar = None  # made at the first step: an error before it prints one line only

@@ -28,7 +28,7 @@ from reconstruct.guidance.none import NoGuidance
 from reconstruct.guidance.sds import (
     anneal_fraction,
     cfg,
-    denoised_eps,
+    guided_eps_fn,
     sample_timesteps,
     score_distillation,
     sds_grad,
@@ -59,7 +59,7 @@ __all__ = [
     "anneal_fraction",
     "build_guidance",
     "cfg",
-    "denoised_eps",
+    "guided_eps_fn",
     "load_sd_components",
     "make_guidance",
     "sample_timesteps",

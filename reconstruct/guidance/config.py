@@ -46,10 +46,6 @@ class SDSConfig:
         loss_scale: factor on the returned loss (and so on its gradient). The method's own SDS
             weight (paper: 0.01, ``GuidanceConfig.weight``) is applied by stage 1, not here;
             keep 1 unless a backend needs a fixed rescale.
-        denoise_steps: 1: the model's one-step noise estimate (plain SDS); k > 1: the noise that
-            a k-step DDIM denoising of ``x_t`` to ``t = 0`` implies (the same CFG at every
-            step), so the gradient pulls towards a committed image rather than the one-step
-            blur (:func:`reconstruct.guidance.sds.denoised_eps`).
     """
 
     guidance_scale: float = 35.0
@@ -60,12 +56,8 @@ class SDSConfig:
     anneal_steps: int = 6000
     anneal_start: int = 0
     loss_scale: float = 1.0
-    denoise_steps: int = 1
 
     def __post_init__(self) -> None:
-        if self.denoise_steps < 1 or (self.denoise_steps > 1 and self.cfg_form == "csd"):
-            raise TactbenchError(f"denoise_steps {self.denoise_steps}: need >= 1, and 1 with "
-                                 "cfg_form csd (it has no denoised image)")
         if self.cfg_form not in CFG_FORMS:
             raise TactbenchError(
                 f"unknown cfg_form {self.cfg_form!r}; use one of: {', '.join(CFG_FORMS)}"
@@ -159,41 +151,6 @@ class ViewConfig:
 
 
 @dataclass(frozen=True)
-class TargetConfig:
-    """Denoised targets instead of SDS's one-step gradient (off by default; docs/prior.md).
-
-    Every ``refresh`` guided steps, ``views`` new orbit cameras render the field (no gradient),
-    the backend noises each render to a timestep drawn from the fraction range ``t`` and
-    denoises it in ``steps`` DDIM steps (SDEdit): a committed image of the class near the
-    render. Until the next refresh, each guided step renders ``ViewConfig.count`` of those
-    cameras in turn and pulls them towards their targets (``image`` x ``0.5 ||x - target||^2``
-    per view, then the same weight and cap as SDS). ``refresh`` 0: plain SDS.
-    With a prior that sees depth, ``carve`` > 0 also turns every target pixel whose surface
-    lies more than ``margin`` metres behind the render's into free space: ``carve_points``
-    points a step on those ray segments (less ``margin`` at both ends) get the tactile
-    free-space penalty, times ``carve``. ``draws`` targets per view (different noise): the
-    image term pulls towards the first, carving takes the nearest surface of all of them (a
-    pixel is carved only where every draw sees it deeper).
-    """
-
-    refresh: int = 0
-    views: int = 8
-    t: tuple[float, float] = (0.5, 0.7)
-    steps: int = 10
-    image: float = 1.0
-    carve: float = 0.0
-    carve_points: int = 2048
-    margin: float = 0.003
-    draws: int = 1
-
-    def __post_init__(self) -> None:
-        if self.refresh < 0 or self.views < 1 or self.steps < 1 or self.draws < 1 or \
-                not 0.0 < self.t[0] <= self.t[1] < 1.0:
-            raise TactbenchError(f"guidance.targets {self}: need refresh >= 0, views >= 1, "
-                                 "steps >= 1, draws >= 1 and 0 < t[0] <= t[1] < 1")
-
-
-@dataclass(frozen=True)
 class GuidanceConfig:
     """All guidance settings of ``touchanything`` (defaults: its ``cpu-fast`` profile).
 
@@ -218,8 +175,7 @@ class GuidanceConfig:
         table rows of the grid's first L (coarsest) levels and the MLP, so SDS can move the
         surface at the scale of those cells but cannot crumple it finer; the tactile gradient
         reaches every level either way.
-    views: the rendered views (:class:`ViewConfig`); sds: the SDS schedule (:class:`SDSConfig`);
-    targets: denoised targets in place of SDS (:class:`TargetConfig`, off by default).
+    views: the rendered views (:class:`ViewConfig`); sds: the SDS schedule (:class:`SDSConfig`).
     """
 
     backend: str = "prior"
@@ -236,7 +192,6 @@ class GuidanceConfig:
     levels: int = 0
     views: ViewConfig = field(default_factory=ViewConfig)
     sds: SDSConfig = field(default_factory=lambda: SDSConfig.preset("prior-cpu-fast"))
-    targets: TargetConfig = field(default_factory=TargetConfig)
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:

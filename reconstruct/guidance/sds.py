@@ -137,34 +137,6 @@ def _expand(cond: Tensor, batch: int) -> Tensor:
     raise ValueError(f"conditioning has batch {cond.shape[0]}; expected 1 or {batch}")
 
 
-def denoised_eps(x_t: Tensor, t: Tensor, eps_fn: Callable[[Tensor, Tensor], Tensor],
-                 alphas_cumprod: Tensor, steps: int) -> Tensor:
-    """The noise that ``steps`` deterministic DDIM steps from ``x_t`` (B, C, h, w) at ``t`` (B,)
-    to ``t = 0`` imply: ``(x_t - sqrt(a_t) x0) / sqrt(1 - a_t)`` with ``x0`` their result.
-
-    ``eps_fn(x, t)`` is the (guided) noise estimate; the steps visit ``round(t (1 - j / steps))``
-    for ``j = 0..steps-1``. With ``steps = 1`` this is ``eps_fn(x_t, t)`` up to rounding.
-    """
-    abar = alphas_cumprod.to(x_t.device, torch.float32)
-
-    def col(v: Tensor) -> Tensor:
-        return v.reshape(-1, *([1] * (x_t.dim() - 1)))
-
-    x = x_t
-    for j in range(steps):
-        tj = (t.double() * (1 - j / steps)).round().long()
-        a = col(abar[tj])
-        e = eps_fn(x, tj)
-        x0 = (x - (1 - a).sqrt() * e) / a.sqrt()
-        if j + 1 == steps:
-            x = x0
-        else:
-            a_next = col(abar[(t.double() * (1 - (j + 1) / steps)).round().long()])
-            x = a_next.sqrt() * x0 + (1 - a_next).sqrt() * e
-    a_t = col(abar[t])
-    return (x_t - a_t.sqrt() * x) / (1 - a_t).sqrt()
-
-
 def guided_eps_fn(eps_model: EpsFn, cond: Tensor, uncond: Tensor, batch: int, scale: float,
                   form: str, dtype: torch.dtype = torch.float32
                   ) -> Callable[[Tensor, Tensor], Tensor]:
@@ -177,18 +149,6 @@ def guided_eps_fn(eps_model: EpsFn, cond: Tensor, uncond: Tensor, batch: int, sc
         return cfg(e_u, e_c, scale, form)
 
     return fn
-
-
-@torch.no_grad()
-def denoised_images(x0: Tensor, t: Tensor, noise: Tensor,
-                    eps_fn: Callable[[Tensor, Tensor], Tensor], alphas_cumprod: Tensor,
-                    steps: int) -> Tensor:
-    """SDEdit: ``x0`` (B, C, h, w) in [-1, 1] noised to ``t`` (B,) with ``noise``, then
-    ``steps`` DDIM steps back to ``t = 0`` (:func:`denoised_eps`); clamped to [-1, 1]."""
-    a = alphas_cumprod.to(x0.device, torch.float32)[t].reshape(-1, *([1] * (x0.dim() - 1)))
-    x_t = a.sqrt() * x0.float() + (1 - a).sqrt() * noise
-    eps = denoised_eps(x_t, t, eps_fn, alphas_cumprod, steps)
-    return ((x_t - (1 - a).sqrt() * eps) / a.sqrt()).clamp(-1.0, 1.0)
 
 
 def score_distillation(
@@ -228,13 +188,7 @@ def score_distillation(
         eps_pred = eps_model(x_in, torch.cat([t, t]), c_in).float()
     eps_uncond, eps_text = eps_pred.chunk(2)
     w = sds_weights(alpha_bar, config.weighting)
-    if config.denoise_steps > 1:
-        guided_eps = guided_eps_fn(eps_model, cond, uncond, batch, config.guidance_scale,
-                                   config.cfg_form, latents.dtype)
-        with torch.no_grad():
-            e_hat = denoised_eps(x_t, t, guided_eps, alphas_cumprod, config.denoise_steps)
-        g = sds_grad(e_hat, noise, w)
-    elif config.cfg_form == "csd":  # the class direction alone: no noise term to average out
+    if config.cfg_form == "csd":  # the class direction alone: no noise term to average out
         g = sds_grad(config.guidance_scale * (eps_text - eps_uncond), torch.zeros_like(noise), w)
     else:
         g = sds_grad(cfg(eps_uncond, eps_text, config.guidance_scale, config.cfg_form), noise, w)

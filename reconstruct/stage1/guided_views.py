@@ -27,7 +27,6 @@ from reconstruct.render import (
     NeuSConfig,
     SDFLike,
     encode_views,
-    fov_intrinsics,
     object_fov,
     orbit_cameras,
     pinhole_rays,
@@ -47,16 +46,10 @@ def guidance_view(field: SDFField, fov_deg: float, render_size: int, normal_px: 
     return SmoothedNormals(field, max(field.fd_eps, normal_px * px))
 
 
-def guidance_cameras(bound: SceneBound, count: int, views: ViewConfig, margin: float,
-                     generator: torch.Generator) -> tuple[Tensor, Tensor]:
-    """``count`` orbit cameras (count, 4, 4) and the intrinsics (3, 3) of the guided views."""
-    return orbit_cameras(bound, count, generator, size=views.size, fov_deg=object_fov(margin))
-
-
 def guidance_images(field: SDFField, bound: SceneBound, inv_s: Tensor, renderer: NeuSConfig,
                     views: ViewConfig, margin: float, generator: torch.Generator,
                     touches: cKDTree | None = None, tracer: SDFLike | None = None,
-                    nearness: bool = False, cams: Tensor | None = None) -> Tensor:
+                    nearness: bool = False) -> Tensor:
     """(views.count, 3, S, S) normal maps of ``field`` for the guidance (module docstring);
     (views.count, 4, S, S) with ``nearness``.
 
@@ -64,15 +57,11 @@ def guidance_images(field: SDFField, bound: SceneBound, inv_s: Tensor, renderer:
     ``touches``: a KD-tree of the contact points (needed for the touch mask); ``tracer``: what
     the sphere tracing reads (e.g. a :class:`~reconstruct.geometry.GridSDF` of ``field``);
     ``nearness``: a fourth channel, the nearness map (``encode_nearness``), for a prior that
-    sees depth (the touch mask applies to it too); ``cams``: (B, 4, 4) cameras to render
-    (:func:`guidance_cameras`) instead of ``views.count`` new ones.
+    sees depth (the touch mask applies to it too).
     """
     fov = object_fov(margin)
     s = views.size
-    if cams is None:
-        cams, k = guidance_cameras(bound, views.count, views, margin, generator)
-    else:
-        k = fov_intrinsics(fov, s)
+    cams, k = orbit_cameras(bound, views.count, generator, size=s, fov_deg=fov)
     view = guidance_view(field, fov, s, views.normal_px)
     out = render_pinhole(view, cams, k, s, s, inv_s, renderer, bound, generator, tracer)
     images = encode_views(out["normal_cam"], out["opacity"], out["depth"], cams, bound,

@@ -26,8 +26,7 @@ from torch import Tensor
 from reconstruct.geometry import GridSDF, SceneBound, SDFField
 from reconstruct.guidance import Guidance, GuidanceConfig
 from reconstruct.render import NeuSConfig, inv_s_from_variance
-from reconstruct.stage1.guided_views import guidance_cameras, guidance_images
-from reconstruct.stage1.targets import Targets, carve_loss, refresh_targets
+from reconstruct.stage1.guided_views import guidance_images
 
 
 @dataclass(frozen=True)
@@ -119,7 +118,6 @@ class SDSStep:
         self.touches = cKDTree(points) if cfg.views.touch_mask[1] > 0 else None
         self.tracer: GridSDF | None = None
         self.calls = 0
-        self.targets: Targets | None = None
         self.own_opt = None
         if cfg.lr_factor > 0:
             own = [{"params": grp["params"], "lr": grp["lr"]} for grp in groups]
@@ -137,20 +135,12 @@ class SDSStep:
             self.tracer = GridSDF.sample(field.sdf, bound, views.trace_grid)
         self.calls += 1
 
-        inv_s = inv_s_from_variance(variance, bound.radius)
-
-        def render(cams: Tensor | None = None) -> Tensor:
-            return guidance_images(field, bound, inv_s, self.renderer, views, self.margin,
-                                   generator, self.touches, self.tracer,
-                                   self.guided.nearness(), cams)
-
-        if cfg.targets.refresh and (self.calls - 1) % cfg.targets.refresh == 0:
-            self.targets = self.new_targets(bound, render, generator)
-
         def backward() -> Any:
-            if self.targets is not None:
-                return self.target_loss(field, render, generator)
-            out = self.guided.backend(render(), self.guided.prompt, step, generator)
+            inv_s = inv_s_from_variance(variance, bound.radius)
+            images = guidance_images(field, bound, inv_s, self.renderer, views, self.margin,
+                                     generator, self.touches, self.tracer,
+                                     self.guided.nearness())
+            out = self.guided.backend(images, self.guided.prompt, step, generator)
             (cfg.weight * out.loss).backward()
             return out
 
@@ -171,43 +161,3 @@ class SDSStep:
                 p.grad = a
         return {"sds": float(out.loss.detach()), "grad_tactile": split.n_tactile,
                 "grad_sds": split.n_guidance, "sds_scale": scale, "t": out.t.tolist()}
-
-    def new_targets(self, bound: SceneBound, render: Callable[..., Tensor],
-                    generator: torch.Generator) -> Targets:
-        """New target cameras, their denoised renders and carve segments (``targets``)."""
-        g_cfg = self.guided.config
-        t_cfg = g_cfg.targets
-        cams, _ = guidance_cameras(bound, t_cfg.views, g_cfg.views, self.margin, generator)
-
-        def edit(images: Tensor) -> Tensor:
-            return self.guided.backend.edit(images, self.guided.prompt, t_cfg.t, t_cfg.steps,
-                                            generator)
-
-        return refresh_targets(cams, render, edit, bound, self.margin,
-                               t_cfg.margin if t_cfg.carve > 0 else None, t_cfg.draws)
-
-    def target_loss(self, field: SDFField, render: Callable[..., Tensor],
-                    generator: torch.Generator) -> Any:
-        """Render this step's share of the target cameras and backpropagate
-        ``weight x (image 0.5 ||x - target||^2 / B + carve L_free)``; returns an object with
-        ``loss`` and ``t`` (the views' indices)."""
-        g_cfg = self.guided.config
-        t_cfg, tg = g_cfg.targets, self.targets
-        count = g_cfg.views.count
-        idx = [(self.calls * count + j) % len(tg.cams) for j in range(count)]
-        loss = torch.zeros(())
-        if t_cfg.image > 0:
-            images = render(tg.cams[idx])
-            loss = t_cfg.image * 0.5 * (images - tg.images[idx]).pow(2).sum() / count
-        if t_cfg.carve > 0 and tg.segments is not None:
-            loss = loss + t_cfg.carve * carve_loss(field, tg.segments, t_cfg.carve_points,
-                                                   self.touches, g_cfg.views.touch_mask,
-                                                   generator)
-        if loss.requires_grad:  # no image term and nothing to carve: no gradient
-            (g_cfg.weight * loss).backward()
-        return _TargetOut(loss.detach(), torch.tensor(idx))
-
-
-class _TargetOut(NamedTuple):
-    loss: Tensor
-    t: Tensor

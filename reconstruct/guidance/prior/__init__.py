@@ -8,8 +8,10 @@ backend (:class:`PriorGuidance`). Importing this package does not import Open3D 
 from reconstruct.guidance.prior.diffusion import (
     add_noise,
     ddim_sample,
+    ddim_step,
     denoising_loss,
     linear_alphas_cumprod,
+    sdedit,
 )
 from reconstruct.guidance.prior.guidance import PriorGuidance, to_prior_input
 from reconstruct.guidance.prior.model import (
@@ -32,9 +34,11 @@ __all__ = [
     "Vocabulary",
     "add_noise",
     "ddim_sample",
+    "ddim_step",
     "default_weights",
     "denoising_loss",
     "linear_alphas_cumprod",
+    "sdedit",
     "load_prior",
     "save_prior",
     "to_prior_input",

@@ -53,6 +53,34 @@ def noise_errors(eps_model: EpsFn, x0: Tensor, cond: Tensor, alphas_cumprod: Ten
             for t in timesteps]
 
 
+def ddim_step(x: Tensor, eps: Tensor, a: Tensor, a_next: Tensor) -> Tensor:
+    """One deterministic DDIM step (eta 0) of ``x`` with noise estimate ``eps`` from
+    ``alpha_bar`` ``a`` to ``a_next`` (broadcastable), the clean estimate clamped to [-1, 1]."""
+    x0 = ((x - (1 - a).sqrt() * eps) / a.sqrt()).clamp(-1.0, 1.0)
+    return a_next.sqrt() * x0 + (1 - a_next).sqrt() * eps
+
+
+@torch.no_grad()
+def sdedit(x0: Tensor, t: Tensor, noise: Tensor, eps_fn: Callable[[Tensor, Tensor], Tensor],
+           alphas_cumprod: Tensor, steps: int) -> Tensor:
+    """SDEdit: images ``x0`` (B, C, H, W) in [-1, 1] noised to timesteps ``t`` (B,) with
+    ``noise``, then ``steps`` DDIM steps to ``t = 0`` through ``round(t (1 - j / steps))``,
+    ``j = 0..steps-1``; ``eps_fn(x, t)`` is the (guided) noise estimate. Returns (B, C, H, W)."""
+    abar = alphas_cumprod.to(torch.float32)
+
+    def col(v: Tensor) -> Tensor:
+        return v.reshape(-1, 1, 1, 1)
+
+    def at(j: int) -> Tensor:
+        return (t.double() * (1 - j / steps)).round().long()
+
+    x = add_noise(x0.float(), t, noise, abar)
+    for j in range(steps):
+        a_next = col(abar[at(j + 1)]) if j + 1 < steps else torch.ones(())
+        x = ddim_step(x, eps_fn(x, at(j)), col(abar[at(j)]), a_next)
+    return x.clamp(-1.0, 1.0)
+
+
 @torch.no_grad()
 def ddim_sample(eps_model: EpsFn, cond: Tensor, uncond: Tensor, alphas_cumprod: Tensor,
                 shape: tuple[int, int, int, int], steps: int = 50, guidance_scale: float = 3.0,
@@ -72,8 +100,6 @@ def ddim_sample(eps_model: EpsFn, cond: Tensor, uncond: Tensor, alphas_cumprod: 
         e_u, e_c = eps_model(torch.cat([x, x]), torch.cat([tt, tt]),
                              torch.cat([uncond, cond])).chunk(2)
         eps = e_u + guidance_scale * (e_c - e_u)
-        a = alphas_cumprod[t]
         a_prev = alphas_cumprod[ts[i + 1]] if i + 1 < len(ts) else torch.tensor(1.0)
-        x0 = ((x - (1 - a).sqrt() * eps) / a.sqrt()).clamp(-1.0, 1.0)
-        x = a_prev.sqrt() * x0 + (1 - a_prev).sqrt() * eps
+        x = ddim_step(x, eps, alphas_cumprod[t], a_prev)
     return x.clamp(-1.0, 1.0)

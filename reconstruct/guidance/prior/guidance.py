@@ -17,13 +17,9 @@ from torch import Tensor
 
 from reconstruct.guidance.base import GuidanceOutput
 from reconstruct.guidance.config import SDSConfig, negative_prompt
+from reconstruct.guidance.prior.diffusion import sdedit
 from reconstruct.guidance.prior.model import PriorModel, load_prior
-from reconstruct.guidance.sds import (
-    denoised_images,
-    guided_eps_fn,
-    sample_timesteps,
-    score_distillation,
-)
+from reconstruct.guidance.sds import guided_eps_fn, sample_timesteps, score_distillation
 
 
 def to_prior_input(images: Tensor, resolution: int) -> Tensor:
@@ -68,21 +64,20 @@ class PriorGuidance:
         return out
 
     def edit(self, images: Tensor, prompt: str, t: tuple[float, float], steps: int,
-             generator: torch.Generator) -> Tensor:
-        """SDEdit targets of ``images`` (B, C, H, W) in [0, 1]: each noised to a timestep
-        uniform in the fraction range ``t`` (drawn first from ``generator``, then the noise)
-        and denoised in ``steps`` DDIM steps under the prompt (this backend's CFG); the same
-        shape and range as ``images``."""
+             generator: torch.Generator, scale: float = 1.5) -> Tensor:
+        """SDEdit of ``images`` (B, C, H, W) in [0, 1]: each noised to a timestep uniform in
+        the fraction range ``t`` (drawn first from ``generator``, then the noise) and denoised
+        in ``steps`` DDIM steps under the prompt (standard CFG ``scale``, this backend's
+        negative prompt); the same shape and range as ``images``."""
         x = to_prior_input(images.detach().float(), self.model.config.resolution)
         num_t = int(self.model.alphas_cumprod.shape[0])
         tt = sample_timesteps(len(x), int(num_t * t[0]), min(int(num_t * t[1]), num_t - 1),
                               generator)
         noise = torch.randn(x.shape, generator=generator)
-        cfg = self.config
         eps_fn = guided_eps_fn(self.model, self.embedding(prompt),
                                self.embedding(negative_prompt(self.negative, prompt)), len(x),
-                               cfg.guidance_scale, cfg.cfg_form)
-        out = denoised_images(x, tt, noise, eps_fn, self.model.alphas_cumprod, steps)
+                               scale, "standard")
+        out = sdedit(x, tt, noise, eps_fn, self.model.alphas_cumprod, steps)
         out = (out + 1.0) / 2.0
         if out.shape[-2:] != images.shape[-2:]:
             out = F.interpolate(out, size=images.shape[-2:], mode="bilinear")

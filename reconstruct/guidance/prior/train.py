@@ -155,8 +155,9 @@ def widened(state: dict[str, torch.Tensor], target: dict[str, torch.Tensor]
 
 def warm_start(model: PriorModel, init: PriorModel) -> None:
     """Copy ``init``'s weights into ``model`` (same architecture, or one with more image
-    channels: :func:`widened`, or another image side: no weight depends on it); word embeddings go by word, so a vocabulary that gained words
-    keeps the known ones and the new ones their fresh init."""
+    channels: :func:`widened`, or another image side: no weight depends on it); word
+    embeddings go by word, so a vocabulary that gained words keeps the known ones and the
+    new ones their fresh init."""
     narrow = dataclasses.replace(model.config.unet,
                                  image_channels=init.config.unet.image_channels)
     if dataclasses.replace(model.config, unet=narrow,

@@ -15,7 +15,6 @@ from reconstruct.guidance import (
     SDSConfig,
     anneal_fraction,
     cfg,
-    denoised_eps,
     make_guidance,
     sample_timesteps,
     score_distillation,
@@ -51,8 +50,6 @@ def test_paper_defaults_and_profiles() -> None:
         ({"min_step": (0.6, 0.02)}, "exceeds"),
         ({"max_step": (0.5, 1.5)}, "fractions"),
         ({"anneal_steps": -5}, "anneal"),
-        ({"denoise_steps": 0}, "denoise_steps"),
-        ({"denoise_steps": 4, "cfg_form": "csd"}, "denoise_steps"),
     ],
 )
 def test_config_rejects_bad_values_in_one_line(kwargs: dict, word: str) -> None:
@@ -193,56 +190,6 @@ def test_csd_is_the_guidance_term_alone_without_the_noise() -> None:
     expected = (1 - ab) * 3.0 * (2 * x_t.square()) / 4  # eps_text - eps_uncond = 2 x_t^2
     torch.testing.assert_close(z.grad, expected, rtol=1e-5, atol=1e-7)
     assert out.info["cfg_form"] == "csd"
-
-
-def test_denoised_eps_one_step_is_the_model_and_many_follow_the_flow() -> None:
-    """Gaussian data x0 ~ N(0, v): the exact noise estimate is known, and the probability-flow
-    ODE maps x_t to x0 = x_t sqrt(v / (a v + 1 - a)); many DDIM steps must land there."""
-    from reconstruct.guidance.prior import linear_alphas_cumprod
-
-    abar, v = linear_alphas_cumprod(), 0.25
-
-    def eps_fn(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        a = abar[t].view(-1, 1, 1, 1)
-        return (1 - a).sqrt() * x / (a * v + 1 - a)
-
-    x_t = torch.randn(3, 1, 4, 4, generator=torch.Generator().manual_seed(2))
-    t = torch.tensor([100, 400, 800])
-    torch.testing.assert_close(denoised_eps(x_t, t, eps_fn, abar, 1), eps_fn(x_t, t))
-    a = abar[t].view(-1, 1, 1, 1)
-    x0 = x_t * (v / (a * v + 1 - a)).sqrt()
-    exact = (x_t - a.sqrt() * x0) / (1 - a).sqrt()
-    one = denoised_eps(x_t, t, eps_fn, abar, 1)
-    many = denoised_eps(x_t, t, eps_fn, abar, 100)
-    assert float((many - exact).abs().max()) < 0.02 * float(exact.abs().max())
-    assert float((one - exact).abs().max()) > 5 * float((many - exact).abs().max())
-
-
-def test_score_distillation_with_denoise_steps_uses_the_denoised_noise() -> None:
-    """denoise_steps k: the gradient is w (denoised_eps(CFG model, k) - eps) / B."""
-    alphas = torch.linspace(0.999, 0.01, 1000)
-
-    def eps_model(x_t: torch.Tensor, t: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        return 0.5 * x_t + c.view(-1, 1, 1, 1) * (t.view(-1, 1, 1, 1) / 1000.0)
-
-    config = SDSConfig(guidance_scale=2.0, cfg_form="standard", weighting="sds", denoise_steps=3)
-    z = torch.randn(2, 1, 3, 3, generator=torch.Generator().manual_seed(5)).requires_grad_()
-    cond, uncond = torch.tensor([1.0]), torch.tensor([-1.0])
-    out = score_distillation(z, eps_model, alphas, cond, uncond, config, step=0,
-                             generator=torch.Generator().manual_seed(9))
-    out.loss.backward()
-    g = torch.Generator().manual_seed(9)
-    t = torch.randint(50, 501, (2,), generator=g)
-    noise = torch.randn(z.shape, generator=g)
-    ab = alphas[t].view(-1, 1, 1, 1)
-    x_t = ab.sqrt() * z.detach() + (1 - ab).sqrt() * noise
-
-    def guided(x: torch.Tensor, tt: torch.Tensor) -> torch.Tensor:
-        return cfg(eps_model(x, tt, uncond), eps_model(x, tt, cond), 2.0, "standard")
-
-    e_hat = denoised_eps(x_t, t, guided, alphas, 3)
-    assert not torch.allclose(e_hat, guided(x_t, t))  # three steps differ from one
-    torch.testing.assert_close(z.grad, (1 - ab) * (e_hat - noise) / 2, rtol=1e-5, atol=1e-7)
 
 
 def test_no_guidance_is_a_zero_loss_that_backpropagates() -> None:
