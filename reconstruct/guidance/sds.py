@@ -138,14 +138,14 @@ def _expand(cond: Tensor, batch: int) -> Tensor:
 
 
 def guided_eps_fn(eps_model: EpsFn, cond: Tensor, uncond: Tensor, batch: int, scale: float,
-                  form: str, dtype: torch.dtype = torch.float32
-                  ) -> Callable[[Tensor, Tensor], Tensor]:
-    """``(x, t) -> cfg(eps(x, t, uncond), eps(x, t, cond))`` in float32: one model call on the
-    batch ``[uncond..., cond...]`` of size 2B (inputs cast to ``dtype``)."""
+                  form: str) -> Callable[[Tensor, Tensor], Tensor]:
+    """``(x, t) -> cfg(eps(x, t, uncond), eps(x, t, cond))`` for batches of ``batch``: one
+    model call on ``[uncond..., cond...]`` of size 2B, float32 out (the SDEdit of
+    :meth:`PriorGuidance.edit`)."""
     c_in = torch.cat([_expand(uncond, batch), _expand(cond, batch)])
 
     def fn(x: Tensor, t: Tensor) -> Tensor:
-        e_u, e_c = eps_model(torch.cat([x, x]).to(dtype), torch.cat([t, t]), c_in).float().chunk(2)
+        e_u, e_c = eps_model(torch.cat([x, x]), torch.cat([t, t]), c_in).float().chunk(2)
         return cfg(e_u, e_c, scale, form)
 
     return fn

@@ -38,9 +38,9 @@ __all__ = [
     "default_weights",
     "denoising_loss",
     "linear_alphas_cumprod",
-    "sdedit",
     "load_prior",
     "save_prior",
+    "sdedit",
     "to_prior_input",
     "words",
 ]
