@@ -110,11 +110,11 @@ def edit_columns(m: np.ndarray, first: int, edit: bool) -> str:
     return f" {m[first]:8.3f}" + "".join(f" {v:8.1%}" for v in m[first + 1:])
 
 
-def renders(category: str, seed: int, hull: bool, nearness: bool) -> torch.Tensor:
-    """24 training-like views of the shape (or its hull); the same cameras either way
-    (``nearness``: with the nearness channel, for a prior that sees depth)."""
-    img, _ = render_shape_views(category, seed, PriorDataConfig(nearness=nearness),
-                                np.random.default_rng(seed), hull=hull)
+def renders(category: str, seed: int, hull: bool, model) -> torch.Tensor:
+    """24 training-like views of the shape (or its hull) as ``model`` sees them (its image side;
+    with the nearness channel for a prior that sees depth); the same cameras either way."""
+    config = PriorDataConfig(nearness=model.config.nearness, resolution=model.config.resolution)
+    img, _ = render_shape_views(category, seed, config, np.random.default_rng(seed), hull=hull)
     return to_model_space(img)
 
 
@@ -141,7 +141,7 @@ def main() -> None:
     for cat in args.categories.split(","):
         prompt, vals = PRIOR_PROMPTS[cat], []
         for seed in (int(s) for s in args.seeds.split(",")):
-            shape, hull = renders(cat, seed, False, nearness), renders(cat, seed, True, nearness)
+            shape, hull = renders(cat, seed, False, model), renders(cat, seed, True, model)
             v = [noise_error(model, shape, prompt), noise_error(model, hull, prompt),
                  *sds_direction_cos(model, hull, shape, prompt)]
             if args.negative:
