@@ -140,8 +140,8 @@ def _expand(cond: Tensor, batch: int) -> Tensor:
 def guided_eps_fn(eps_model: EpsFn, cond: Tensor, uncond: Tensor, batch: int, scale: float,
                   form: str) -> Callable[[Tensor, Tensor], Tensor]:
     """``(x, t) -> cfg(eps(x, t, uncond), eps(x, t, cond))`` for batches of ``batch``: one
-    model call on ``[uncond..., cond...]`` of size 2B, float32 out (the SDEdit of
-    :meth:`PriorGuidance.edit`)."""
+    model call on ``[uncond..., cond...]`` of size 2B, float32 out (the prior's DDIM sampling
+    and SDEdit)."""
     c_in = torch.cat([_expand(uncond, batch), _expand(cond, batch)])
 
     def fn(x: Tensor, t: Tensor) -> Tensor:

@@ -12,6 +12,8 @@ from collections.abc import Callable, Sequence
 import torch
 from torch import Tensor
 
+from reconstruct.guidance.sds import guided_eps_fn
+
 EpsFn = Callable[[Tensor, Tensor, Tensor], Tensor]
 
 
@@ -91,15 +93,12 @@ def ddim_sample(eps_model: EpsFn, cond: Tensor, uncond: Tensor, alphas_cumprod: 
     ``eps_u + s (eps_c - eps_u)`` (s = 1: conditional only).
     """
     b = shape[0]
-    cond, uncond = cond.expand(b, -1), uncond.expand(b, -1)
+    eps_fn = guided_eps_fn(eps_model, cond, uncond, b, guidance_scale, "standard")
     num_t = alphas_cumprod.shape[0]
     ts = torch.linspace(num_t - 1, 0, steps).round().long()
     x = torch.randn(shape, generator=generator)
     for i, t in enumerate(ts):
-        tt = t.repeat(b)
-        e_u, e_c = eps_model(torch.cat([x, x]), torch.cat([tt, tt]),
-                             torch.cat([uncond, cond])).chunk(2)
-        eps = e_u + guidance_scale * (e_c - e_u)
+        eps = eps_fn(x, t.repeat(b))
         a_prev = alphas_cumprod[ts[i + 1]] if i + 1 < len(ts) else torch.tensor(1.0)
         x = ddim_step(x, eps, alphas_cumprod[t], a_prev)
     return x.clamp(-1.0, 1.0)
