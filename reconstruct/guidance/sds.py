@@ -41,6 +41,12 @@ def anneal_fraction(step: int, config: SDSConfig) -> float:
     return min(max((step - config.anneal_start) / config.anneal_steps, 0.0), 1.0)
 
 
+def fraction_timestep(frac: float, num_train_timesteps: int = 1000) -> int:
+    """``int(num_train_timesteps * frac)`` as threestudio takes it, with a 1e-9 guard (0.035 of
+    1000 gives 35, not 34), clipped to ``num_train_timesteps - 1``."""
+    return min(int(math.floor(num_train_timesteps * frac + 1e-9)), num_train_timesteps - 1)
+
+
 def timestep_bounds(
     step: int, config: SDSConfig, num_train_timesteps: int = 1000
 ) -> tuple[int, int]:
@@ -48,15 +54,12 @@ def timestep_bounds(
 
     Each bound fraction goes linearly from ``config.min_step[0]`` / ``max_step[0]`` to
     ``[1]`` over ``anneal_steps`` (threestudio's ``[0.05, 0.02]``-over-N-steps schedule is this
-    linear interpolation), then ``int(num_train_timesteps * fraction)`` as threestudio does
-    (with a 1e-9 guard so that e.g. 0.035 * 1000 gives 35, not 34). ``t_max`` is clipped to
-    ``num_train_timesteps - 1``.
+    linear interpolation), then :func:`fraction_timestep`.
     """
     a = anneal_fraction(step, config)
 
     def bound(pair: tuple[float, float]) -> int:
-        frac = pair[0] + (pair[1] - pair[0]) * a
-        return min(int(math.floor(num_train_timesteps * frac + 1e-9)), num_train_timesteps - 1)
+        return fraction_timestep(pair[0] + (pair[1] - pair[0]) * a, num_train_timesteps)
 
     t_min, t_max = bound(config.min_step), bound(config.max_step)
     return min(t_min, t_max), t_max

@@ -19,7 +19,12 @@ from reconstruct.guidance.base import GuidanceOutput
 from reconstruct.guidance.config import SDSConfig, negative_prompt
 from reconstruct.guidance.prior.diffusion import sdedit
 from reconstruct.guidance.prior.model import PriorModel, load_prior
-from reconstruct.guidance.sds import guided_eps_fn, sample_timesteps, score_distillation
+from reconstruct.guidance.sds import (
+    fraction_timestep,
+    guided_eps_fn,
+    sample_timesteps,
+    score_distillation,
+)
 
 
 def to_prior_input(images: Tensor, resolution: int) -> Tensor:
@@ -71,8 +76,8 @@ class PriorGuidance:
         negative prompt); the same shape and range as ``images``."""
         x = to_prior_input(images.detach().float(), self.model.config.resolution)
         num_t = int(self.model.alphas_cumprod.shape[0])
-        tt = sample_timesteps(len(x), int(num_t * t[0]), min(int(num_t * t[1]), num_t - 1),
-                              generator)
+        tt = sample_timesteps(len(x), fraction_timestep(t[0], num_t),
+                              fraction_timestep(t[1], num_t), generator)
         noise = torch.randn(x.shape, generator=generator)
         eps_fn = guided_eps_fn(self.model, self.embedding(prompt),
                                self.embedding(negative_prompt(self.negative, prompt)), len(x),
