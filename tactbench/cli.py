@@ -12,7 +12,8 @@ from tactbench.errors import TactbenchError
 from tactbench.eval.commands import add_commands as add_eval_commands
 from tactbench.executor import add_executor_arguments, pin_cpu_paths
 from tactbench.outputs import image_path, writable_folder
-from tactbench.units import parse_length, parse_length_range
+from tactbench.sensor_cli import add_sensor_commands
+from tactbench.units import parse_length_range
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
@@ -106,67 +107,13 @@ def _cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from tactbench.sensor.calibrate import calibrate_files, synthetic_calibration
-    from tactbench.sensor.calibration import save_calibration
-    from tactbench.sensor.presets import get_sensor
-
-    sensor = get_sensor(args.sensor)
-    radius = parse_length(args.ball_radius, "--ball-radius")
-    if not 1e-4 <= radius <= 2e-2:
-        raise TactbenchError(f"--ball-radius {args.ball_radius} is outside 0.1-20 mm")
-    out = Path(args.out)
-    if args.presses_out:
-        return _write_presses(args, sensor, radius)
-    if args.synthetic:
-        table, report = synthetic_calibration(sensor, n_images=args.synthetic, seed=args.seed)
-        save_calibration(table, out)
-        print(f"wrote {out} from {args.synthetic} synthetic presses: {report}")
-        return 0
-    if not args.images or not args.background:
-        raise TactbenchError("give ball-press IMAGES and --background NO_CONTACT_IMAGE, "
-                             "or --synthetic N")
-    table = calibrate_files([Path(p) for p in args.images], Path(args.background), radius,
-                            sensor, out)
-    print(f"wrote {out} ({table.bins} bins) from {len(args.images)} images")
-    return 0
-
-
-def _write_presses(args: argparse.Namespace, sensor, radius: float) -> int:
-    """``calibrate --presses-out``: the ball presses as a dataset (for `perception train`)."""
-    from tactbench.dataset import DatasetWriter
-    from tactbench.sensor.calibrate import read_press_images
-    from tactbench.sensor.calibration import load_calibration
-    from tactbench.sensor.presses import presses_from_images, synthetic_presses
-
-    out = Path(args.presses_out)
-    writable_folder(out.parent, "--presses-out")
-    if out.exists():
-        raise TactbenchError(f"{out} exists; use a new --presses-out or delete it")
-    if args.synthetic:
-        table = load_calibration(args.table, sensor)
-        record = synthetic_presses(sensor, table, args.synthetic, args.seed, radius)
-        what = f"{args.synthetic} presses rendered with the {args.table} lookup table"
-    elif args.images and args.background:
-        images, background = read_press_images(args.images, args.background, sensor)
-        record = presses_from_images(images, background, radius, sensor)
-        what = f"{len(images)} ball-press images"
-    else:
-        raise TactbenchError("give ball-press IMAGES and --background, or --synthetic N")
-    settings = {"sensor": sensor.to_dict(), "presses": {"ball_radius": radius, "source": what}}
-    with DatasetWriter(out, settings) as writer:
-        writer.write(record)
-    print(f"wrote {out}: {what}")
-    return 0
-
-
 def _cmd_import_record(args: argparse.Namespace) -> int:
     from functools import partial
 
     from tactbench.dataset.ta_record import import_record
     from tactbench.eval.registry import perceive
-    from tactbench.sensor.calibrate import read_rgb
     from tactbench.sensor.presets import get_sensor
+    from tactbench.sensor.press_sets import read_rgb
 
     out = Path(args.out)
     writable_folder(out.parent, "--out")
@@ -223,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _add_generate(sub)
     _add_inspect(sub)
-    _add_calibrate(sub)
+    add_sensor_commands(sub)
     _add_records(sub)
     add_eval_commands(sub)
     add_plugin_commands(sub)
@@ -249,7 +196,7 @@ def _add_generate(sub: argparse._SubParsersAction) -> None:
     gen.add_argument("--max-touches", type=int, default=300, help="cap on touches per object")
     gen.add_argument("--oversample", type=float, default=5.0,
                      help="Poisson-disk candidates per requested touch")
-    gen.add_argument("--sensor", default="gelsight-mini")
+    gen.add_argument("--sensor", default="gelsight-mini", help="preset or JSON sensor file")
     gen.add_argument("--calibration", default="default", help="default | PATH to a .npz table")
     gen.add_argument("--press-depth", default="1mm", help="e.g. 1mm, or a range 0.5mm:2mm")
     gen.add_argument("--scale", type=float, default=0.2,
@@ -283,26 +230,6 @@ def _add_inspect(sub: argparse._SubParsersAction) -> None:
     show.set_defaults(func=_cmd_show)
 
 
-def _add_calibrate(sub: argparse._SubParsersAction) -> None:
-    """``calibrate``: fit an optical lookup table."""
-    cal = sub.add_parser("calibrate", help="fit an optical lookup table from ball presses")
-    cal.add_argument("images", nargs="*", help="ball-press images (PNG/JPG)")
-    cal.add_argument("--background", default=None, help="no-contact image")
-    cal.add_argument("--ball-radius", default="2mm")
-    cal.add_argument("--sensor", default="gelsight-mini")
-    cal.add_argument("--synthetic", type=int, default=0, metavar="N",
-                     help="fit from N presses rendered with the physical gel model instead")
-    cal.add_argument("--seed", type=int, default=0)
-    cal.add_argument("--out", default="calibration.npz")
-    cal.add_argument("--presses-out", default=None, metavar="FILE.h5",
-                     help="write the presses as a dataset instead (for `tactbench perception "
-                     "train --kind mlp-poisson --data`); with --synthetic N they are rendered "
-                     "with the simulator's optics and --table")
-    cal.add_argument("--table", default="default",
-                     help="lookup table for synthetic --presses-out (default: the shipped one)")
-    cal.set_defaults(func=_cmd_calibrate)
-
-
 def _add_records(sub: argparse._SubParsersAction) -> None:
     """``import-record`` and ``export-record``: TouchAnything record folders."""
     imp = sub.add_parser("import-record",
@@ -315,7 +242,7 @@ def _add_records(sub: argparse._SubParsersAction) -> None:
     imp.add_argument("--object", default=None, help="object id (default: the folder name)")
     imp.add_argument("--category", default="unknown")
     imp.add_argument("--prompt", default="an object")
-    imp.add_argument("--sensor", default="gelsight-mini")
+    imp.add_argument("--sensor", default="gelsight-mini", help="preset or JSON sensor file")
     imp.add_argument("--perception", default=None,
                      help="unet | mlp-poisson | KIND:PATH: perceive depth, normals and mask from "
                      "the images (the record may then lack its depth, normal and mask files)")

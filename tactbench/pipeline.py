@@ -7,7 +7,7 @@ stays a plain function of the previous stage's output.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +18,7 @@ from tactbench.errors import TactbenchError
 from tactbench.executor import ExecutorConfig, TaskLost, run_tasks
 from tactbench.seeding import object_seed
 from tactbench.sensor.calibration import CalibrationTable, load_calibration
-from tactbench.sensor.deformation import DeformationConfig, deform_gel
+from tactbench.sensor.deformation import DeformationConfig, calibrated_deformation, deform_gel
 from tactbench.sensor.optics import OpticsConfig, no_contact_frame, render_tactile
 from tactbench.sensor.presets import SensorSpec, get_sensor
 from tactbench.shapes import ObjectSpec, load_object_mesh
@@ -29,12 +29,14 @@ class GenerateConfig:
     """Settings of ``tactbench generate``; defaults follow the paper's simulation.
 
     Attributes:
-        sensor: sensor preset name (see ``tactbench.sensor.presets``).
+        sensor: sensor preset name or JSON sensor file (``tactbench.sensor.presets``); a
+            sensor file's domed gel turns ``contact.dome`` on with its height.
         calibration: ``"default"`` (shipped asset) or a path to a calibration ``.npz``.
         scale: metres per normalised unit (0.2: objects rescaled to 20 %, bbox diagonal 0.2 m).
         seed: global seed; each object's seed is derived from it and the object id.
         contact: contact sampling and pressing.
-        deformation: gel deformation approximation.
+        deformation: gel deformation approximation (a calibration fitted to real presses
+            scales its kernels by the scale it records, ``calibrated_deformation``).
         optics: example-based optical model.
     """
 
@@ -71,7 +73,8 @@ def simulate_object(
     world.apply_scale(config.scale)
     seed = object_seed(config.seed, spec.object_id)
     contacts = simulate_contacts(
-        world, np.zeros(3), sensor, config.contact, seed=seed, progress=progress
+        world, np.zeros(3), sensor, sensor_contact(config.contact, sensor), seed=seed,
+        progress=progress,
     )
     if len(contacts.pose) == 0:
         raise TactbenchError(
@@ -103,6 +106,13 @@ def simulate_object(
     )
 
 
+def sensor_contact(contact: ContactConfig, sensor: SensorSpec) -> ContactConfig:
+    """``contact`` with the sensor's own gel: a domed sensor presses with its dome."""
+    if sensor.gel == "dome":
+        return replace(contact, dome=True, dome_height=sensor.dome_height)
+    return contact
+
+
 def render_touches(
     height: np.ndarray,
     press_depth: np.ndarray,
@@ -122,7 +132,8 @@ def render_touches(
     """
     rng = np.random.default_rng(seed)
     pairs = zip(height, press_depth, strict=True)
-    gel = np.stack([deform_gel(h, float(d), config.deformation) for h, d in pairs])
+    deformation = calibrated_deformation(config.deformation, calibration.meta)
+    gel = np.stack([deform_gel(h, float(d), deformation) for h, d in pairs])
     gel = gel.astype(np.float32)
     rgb = np.stack([render_tactile(g, calibration, sensor, config.optics, rng) for g in gel])
     return gel, rgb

@@ -86,3 +86,35 @@ def _depth_rows(true_depth: np.ndarray, perceived: tuple[str, np.ndarray, np.nda
         (np.where(mask[i], offset - depth[i], np.nan) * 1e3,
          {**kw, "outlines": [(truth, "white"), (mask[i], "red")]}, f"{name}, IoU {iou:.2f}"),
     ]
+
+
+def image_grid_figure(rows: list[tuple[str, list[tuple[np.ndarray, str]]]], out: Path,
+                      dpi: int = 110) -> Path:
+    """Write a PNG grid: one row per (label, [(image, title), ...]); uint8 RGB images are shown
+    as they are, float (H, W) maps with a colour scale (vmin 0)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n_cols = max(len(r[1]) for r in rows)
+    fig, axes = plt.subplots(len(rows), n_cols, figsize=(2.6 * n_cols, 2.1 * len(rows)),
+                             squeeze=False, constrained_layout=True)
+    for ax_row, (label, panels) in zip(axes, rows, strict=True):
+        for j, ax in enumerate(ax_row):
+            ax.axis("off")
+            if j >= len(panels):
+                continue
+            img, title = panels[j]
+            if img.ndim == 2:
+                im = ax.imshow(img, cmap="magma", vmin=0)
+                fig.colorbar(im, ax=ax, shrink=0.75)
+            else:
+                ax.imshow(img)
+            ax.set_title(f"{label}: {title}" if j == 0 else title, fontsize=8)
+    out = Path(out)
+    image = io.BytesIO()
+    fig.savefig(image, dpi=dpi, format=out.suffix.lstrip(".").lower() or "png")
+    plt.close(fig)
+    atomic_write(out, image.getvalue())
+    return out

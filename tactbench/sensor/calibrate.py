@@ -23,19 +23,22 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from pathlib import Path
 
 import cv2
 import numpy as np
 from scipy import ndimage
 
 from tactbench.errors import TactbenchError
-from tactbench.sensor.calibration import CalibrationTable, poly_rescale_matrix, save_calibration
+from tactbench.sensor.calibration import CalibrationTable, poly_rescale_matrix
 from tactbench.sensor.optics import angle_bins
 from tactbench.sensor.physical import PhysicalGelModel, ball_press_height, render_physical
 from tactbench.sensor.presets import SensorSpec
 
 POOL_SIGMAS = (0.0, 1.0, 2.0, 4.0, 8.0)
+# Settings for real press sets, chosen by 5-fold cross-validation on the training presses of
+# the real GelSight R1.5 set (docs/real-sensors.md): the position terms shrunk 100x harder, a
+# smoother background.
+REAL_FIT = {"prior_samples": 8.0, "spatial_weight": 100.0, "background_sigma_px": 4.0}
 _PAIRS = [(a, b) for a in range(6) for b in range(a, 6)]
 
 
@@ -156,6 +159,27 @@ def _samples(image: np.ndarray, background: np.ndarray, circle: tuple[float, flo
     return i * bins + j, xx[inside], yy[inside], change
 
 
+def _gel_samples(image: np.ndarray, background: np.ndarray, gel: np.ndarray, pixel_size: float,
+                 bins: int, circle: tuple[float, float, float]):
+    """Samples of the sloped pixels inside the contact circle at the bins the optics computes
+    from the rendered gel's central differences (``lookup.add_lookup_change``), so that the
+    fit sees the slopes the renderer will look up (the last blur softens the contact edge).
+    Pixels in the first bin's ramp are left out."""
+    h = np.asarray(gel, dtype=np.float64) / pixel_size
+    rows, cols = h.shape
+    rr, cc = np.clip(np.arange(rows), 1, rows - 2), np.clip(np.arange(cols), 1, cols - 2)
+    gy = 0.5 * (h[rr + 1][:, cc] - h[rr - 1][:, cc])
+    gx = 0.5 * (h[rr][:, cc + 1] - h[rr][:, cc - 1])
+    t = np.hypot(gx, gy)
+    yy, xx = np.mgrid[0:rows, 0:cols]
+    inside = np.hypot(xx - circle[0], yy - circle[1]) < circle[2]
+    use = inside & (t > np.tan(0.25 * np.pi / (bins - 1)))  # the ramp's full-weight part
+    i, j = angle_bins(np.arctan(t[use]), np.arctan2(gy[use], gx[use]), bins)
+    yy, xx = np.nonzero(use)
+    change = image[use].astype(np.float64) - background[use]
+    return i * bins + j, xx, yy, change
+
+
 def _normal_equations(idx, basis, values, bins):
     n = bins * bins
     cols = [np.bincount(idx, basis[:, a] * basis[:, b], n) for a, b in _PAIRS]
@@ -178,9 +202,9 @@ def _solve_with_prior(stack: np.ndarray, prior: np.ndarray, strength: float,
     """Per-bin least squares shrunk towards ``prior`` (bins^2, 6, 3).
 
     Minimises sum (v - b.w)^2 + strength * (w - prior)^T S (w - prior) with S the Gram matrix
-    of the basis over the whole image: the penalty is ``strength`` times the mean squared
-    difference of the two intensity functions over the image, i.e. the prior counts as
-    ``strength`` samples spread evenly over the image.
+    of the basis over the whole image (plus the spatial weight, see ``fit_calibration``): the
+    penalty is ``strength`` times the mean squared difference of the two intensity functions
+    over the image, i.e. the prior counts as ``strength`` samples spread evenly over it.
     """
     flat = stack.reshape(-1, stack.shape[-1])
     gram = np.empty((len(flat), 6, 6))
@@ -193,7 +217,8 @@ def _solve_with_prior(stack: np.ndarray, prior: np.ndarray, strength: float,
 
 def _press_samples(images: Sequence[np.ndarray], bg: np.ndarray, bg_f: np.ndarray,
                    circles: Sequence[tuple[float, float, float]] | None, radius_px: float,
-                   edge_margin_px: float, bins: int
+                   edge_margin_px: float, bins: int, gels: Sequence[np.ndarray] | None = None,
+                   pixel_size: float = 1.0
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(bin index, x, y, colour difference) of the usable contact pixels of every press."""
     parts = []
@@ -206,7 +231,10 @@ def _press_samples(images: Sequence[np.ndarray], bg: np.ndarray, bg_f: np.ndarra
             circle = circles[k] if circles is not None else find_contact_circle(img, bg)
         except TactbenchError as err:
             raise TactbenchError(f"press image {k}: {err}") from None
-        parts.append(_samples(img, bg_f, circle, radius_px, edge_margin_px, bins))
+        if gels is None:
+            parts.append(_samples(img, bg_f, circle, radius_px, edge_margin_px, bins))
+        else:
+            parts.append(_gel_samples(img, bg_f, gels[k], pixel_size, bins, circle))
     idx = np.concatenate([p[0] for p in parts])
     if idx.size < 100:
         raise TactbenchError(f"only {idx.size} contact pixels in {len(images)} images; press "
@@ -228,8 +256,9 @@ def fit_calibration(images: Sequence[np.ndarray], background: np.ndarray, ball_r
                     sensor: SensorSpec, bins: int = 120, *,
                     circles: Sequence[tuple[float, float, float]] | None = None,
                     edge_margin_px: float = 1.0, background_sigma_px: float = 1.5,
-                    prior_samples: float = 8.0,
-                    pool_sigmas: Sequence[float] = POOL_SIGMAS) -> CalibrationTable:
+                    prior_samples: float = 8.0, spatial_weight: float = 0.0,
+                    pool_sigmas: Sequence[float] = POOL_SIGMAS,
+                    gels: Sequence[np.ndarray] | None = None) -> CalibrationTable:
     """Fit a lookup table from ball-press images.
 
     Args:
@@ -241,7 +270,14 @@ def fit_calibration(images: Sequence[np.ndarray], background: np.ndarray, ball_r
         bins: table bins per angle (Taxim: 125, 120 for GelSight R1.5).
         circles: known (cx, cy, r) per image; found with :func:`find_contact_circle` if None.
         edge_margin_px: pixels within this distance of the circle edge are not used.
+        gels: the presses' rendered gels (K, H, W) metres: the pixels inside each circle are
+            binned by the slope the optics will compute from the gel (``_gel_samples``); None:
+            by the ball's exact slope.
         prior_samples, pool_sigmas: the multi-scale shrinkage (see the module doc).
+        spatial_weight: extra shrinkage of the five position terms (x^2, y^2, xy, x, y), as a
+            multiple of their own image variance: a bin's constant follows its data, its
+            spatial shape the pooled neighbourhood's. Real presses sample each bin at one spot
+            per press, so the shape is otherwise fitted to a few spots (``REAL_FIT``).
 
     Returns:
         The table; ``meta`` holds ``fit_rmse`` (grey levels over all samples), sample counts
@@ -259,7 +295,7 @@ def fit_calibration(images: Sequence[np.ndarray], background: np.ndarray, ball_r
         bg_f = cv2.GaussianBlur(bg_f, (0, 0), background_sigma_px)
     radius_px = ball_radius_m / sensor.pixel_size
     idx, x, y, values = _press_samples(images, bg, bg_f, circles, radius_px, edge_margin_px,
-                                       bins)
+                                       bins, gels, sensor.pixel_size)
     # Centred, scaled coordinates keep the normal equations well conditioned.
     s = 0.5 * max(rows, cols)
     u, v = (x - 0.5 * cols) / s, (y - 0.5 * rows) / s
@@ -270,6 +306,7 @@ def fit_calibration(images: Sequence[np.ndarray], background: np.ndarray, ball_r
     gu, gv = (xx.ravel() + 0.5 - 0.5 * cols) / s, (yy.ravel() + 0.5 - 0.5 * rows) / s
     grid = np.stack([gu * gu, gv * gv, gu * gv, gu, gv, np.ones_like(gu)], axis=1)
     smooth = grid.T @ grid / len(grid)
+    smooth[range(5), range(5)] *= 1.0 + spatial_weight
     coef = np.zeros((bins * bins, 6, 3))
     for sigma in sorted(pool_sigmas, reverse=True):  # coarse to fine, each the next's prior
         pooled = stack if sigma == 0 else ndimage.gaussian_filter(
@@ -290,50 +327,9 @@ def fit_calibration(images: Sequence[np.ndarray], background: np.ndarray, ball_r
     meta = {"source": "ball-press fit", "n_images": len(images), "n_samples": int(idx.size),
             "ball_radius_m": float(ball_radius_m), "fit_rmse": round(rmse, 4),
             "bins_filled_nearest": int((~filled).sum()), "prior_samples": prior_samples,
+            "spatial_weight": float(spatial_weight),
             "background_sigma_px": float(background_sigma_px)}
     return CalibrationTable(bins, raw.astype(np.float32), rows, cols, bg_f, sensor.name, meta)
-
-
-def read_rgb(path: Path) -> np.ndarray:
-    """An RGB uint8 image file (PNG or JPG); one-line TactbenchError when unreadable."""
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise TactbenchError(f"cannot read image {path}; give a PNG or JPG file")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-
-
-def read_press_images(image_paths: Sequence[str | Path], background_path: str | Path,
-                      sensor: SensorSpec) -> tuple[list[np.ndarray], np.ndarray]:
-    """Ball-press images and the no-contact frame (RGB uint8), checked against the sensor."""
-    background = read_rgb(Path(background_path))
-    if background.shape[:2] != (sensor.rows, sensor.cols):
-        raise TactbenchError(
-            f"background {background_path} is {background.shape[1]}x{background.shape[0]} px "
-            f"but sensor {sensor.name} is {sensor.cols}x{sensor.rows}; pick the matching sensor"
-        )
-    images = []
-    for p in image_paths:
-        img = read_rgb(Path(p))
-        if img.shape != background.shape:
-            raise TactbenchError(f"image {p} is {img.shape[1]}x{img.shape[0]} px, the background "
-                                 f"{background.shape[1]}x{background.shape[0]}; use one sensor")
-        images.append(img)
-    return images, background
-
-
-def calibrate_files(image_paths: list[Path], background_path: Path, ball_radius_m: float,
-                    sensor: SensorSpec, out: Path) -> CalibrationTable:
-    """Fit a table from PNG/JPG ball-press files and write it to ``out`` (.npz)."""
-    images, background = read_press_images(image_paths, background_path, sensor)
-    try:
-        table = fit_calibration(images, background, ball_radius_m, sensor)
-    except TactbenchError as err:
-        msg = str(err)
-        for k, p in enumerate(image_paths):
-            msg = msg.replace(f"press image {k}:", f"{Path(p).name}:")
-        raise TactbenchError(msg) from None
-    save_calibration(table, out)
-    return table
 
 
 def random_presses(sensor: SensorSpec, n: int, rng: np.random.Generator, radius_m: float = 2e-3,

@@ -8,7 +8,7 @@ smoothly around it. A last small blur smooths the seam.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -83,6 +83,30 @@ def deform_gel(height: np.ndarray, press_depth: float, config: DeformationConfig
     z = cv2.GaussianBlur(z, (final, final), 0)
     out[r0:r1, c0:c1] = np.clip(z, 0.0, float(h.max()))
     return out
+
+
+KERNEL_SCALE_KEY = "deformation_kernel_scale"  # calibration meta: kernels fitted to real presses
+
+
+def scale_kernels(config: DeformationConfig, scale: float) -> DeformationConfig:
+    """``config`` with every kernel size (pyramid and final) times ``scale``, kept odd."""
+    if not (np.isfinite(scale) and 0 < scale <= 4):
+        raise TactbenchError(f"deformation kernel scale {scale} must be in (0, 4]")
+
+    def odd(k: int) -> int:
+        k = int(np.floor(k * scale + 0.5))
+        return max(3, k if k % 2 == 1 else k + 1)
+
+    return replace(config, kernel_sizes=tuple(odd(k) for k in config.kernel_sizes),
+                   final_kernel=odd(config.final_kernel))
+
+
+def calibrated_deformation(config: DeformationConfig, meta: dict) -> DeformationConfig:
+    """The deformation a calibration was fitted with: a table fitted to real presses records
+    the kernel scale that reproduced them (``KERNEL_SCALE_KEY`` in its meta); others keep
+    ``config``."""
+    scale = meta.get(KERNEL_SCALE_KEY)
+    return config if scale is None else scale_kernels(config, float(scale))
 
 
 def nonzero_box(h: np.ndarray, margin: int) -> tuple[int, int, int, int] | None:

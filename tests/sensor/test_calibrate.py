@@ -1,12 +1,10 @@
-"""Ball-press calibration: circle detection, fit round trip on held-out presses, file input."""
+"""Ball-press calibration: circle detection, fit round trip on held-out presses."""
 
-import cv2
 import numpy as np
 import pytest
 
 from tactbench.errors import TactbenchError
 from tactbench.sensor.calibrate import (
-    calibrate_files,
     find_contact_circle,
     fit_calibration,
     random_presses,
@@ -127,37 +125,6 @@ def test_fit_with_known_circles_matches_detected(fitted):
     mae_known = _heldout_mae(known, 4, seed=5)[0]
     mae_found = _heldout_mae(fitted[0], 4, seed=5)[0]
     assert mae_found < mae_known + 0.3
-
-
-def test_calibrate_files_reads_rgb(tmp_path):
-    rng = np.random.default_rng(2)
-    bg = _background(rng)
-    paths = []
-    for k, (cx, cy, d) in enumerate(random_presses(SENSOR, 30, rng)):
-        img = render_physical(ball_press_height(SENSOR, (cx, cy), R, d), SENSOR, MODEL, rng)
-        paths.append(tmp_path / f"press_{k}.png")
-        cv2.imwrite(str(paths[-1]), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-    cv2.imwrite(str(tmp_path / "bg.png"), cv2.cvtColor(bg, cv2.COLOR_RGB2BGR))
-    out = tmp_path / "cal.npz"
-    table = calibrate_files(paths, tmp_path / "bg.png", R, SENSOR, out)
-    # Channel order: the stored background is the RGB frame (smoothed), not BGR.
-    np.testing.assert_allclose(table.background.mean(axis=(0, 1)), bg.mean(axis=(0, 1)),
-                               atol=0.5)
-    assert load_calibration(out, SENSOR).bins == 120
-    assert _heldout_mae(table, 3, seed=9)[0] < 1.2
-
-    (tmp_path / "broken.png").write_bytes(b"not an image")
-    with pytest.raises(TactbenchError, match="cannot read image"):
-        calibrate_files([tmp_path / "broken.png"], tmp_path / "bg.png", R, SENSOR, out)
-    cv2.imwrite(str(tmp_path / "small.png"), np.zeros((100, 100, 3), np.uint8))
-    with pytest.raises(TactbenchError, match="100x100"):
-        calibrate_files([tmp_path / "small.png"], tmp_path / "bg.png", R, SENSOR, out)
-    with pytest.raises(TactbenchError, match="sensor digit"):
-        calibrate_files(paths, tmp_path / "bg.png", R, get_sensor("digit"), out)
-    cv2.imwrite(str(tmp_path / "blank.png"), cv2.cvtColor(bg, cv2.COLOR_RGB2BGR))
-    with pytest.raises(TactbenchError, match="blank.png: no contact blob"):
-        calibrate_files(paths[:3] + [tmp_path / "blank.png"], tmp_path / "bg.png", R, SENSOR,
-                        out)
 
 
 def test_make_default_calibration_writes_table_and_readme(tmp_path):

@@ -6,12 +6,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from tactbench.sensor.presses import synthetic_presses
 
 from reconstruct.perception.train_mlp import train_mlp_poisson
 from tactbench.dataset import DatasetWriter
 from tactbench.sensor.calibration import load_calibration
 from tactbench.sensor.presets import get_sensor
-from tactbench.sensor.presses import synthetic_presses
 
 SENSOR = get_sensor("gelsight-mini")
 
