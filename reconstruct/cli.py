@@ -177,10 +177,11 @@ def _cmd_train_touchsdf(args: argparse.Namespace) -> int:
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
     """The ``tactbench.commands`` entry point: add this package's subcommands."""
-    from reconstruct.perception.cli import add_perception_commands
+    from reconstruct.perception.cli import add_perceive_command, add_perception_commands
 
     add_prior_commands(subparsers)
     add_perception_commands(subparsers)
+    add_perceive_command(subparsers)
     base = subparsers.add_parser("baseline", help="train the learned baselines' shipped weights")
     base_sub = base.add_subparsers(dest="baseline_command", required=True)
     train = base_sub.add_parser("train", help="reproduce a baseline's weights in assets/")

@@ -63,16 +63,19 @@ def simulate_presses(work: Path, sensor: str, calibration: str, n: int, quiet: b
 
 def _validation(name: str, paths: list[Path]) -> dict:
     """Mean perception scores over the objects of ``paths`` that training held out
-    (procedural seeds with seed % 10 == 9), or over all objects of seedless data (presses)."""
+    (procedural seeds with seed % 10 == 9; a press dataset's held-out presses), or over all
+    objects of other seedless data."""
     import numpy as np
 
     from reconstruct.perception.evaluate import touch_scores
     from tactbench.dataset import open_dataset
+    from tactbench.dataset.presses import press_objects
 
     scores: dict[str, list] = {"depth_mae_um": [], "normal_deg": [], "iou": []}
     for path in paths:
         with open_dataset(path) as ds:
-            for oid in ds.object_ids:
+            held = press_objects(ds, "heldout")
+            for oid in held or ds.object_ids:
                 rec = ds.read(oid)
                 if rec.seed is not None and rec.seed % 10 != 9:
                     continue
@@ -93,10 +96,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from reconstruct.perception import weights_path
+    from tactbench.dataset import open_dataset
 
     torch.set_num_threads(args.threads)
-    out = Path(args.out) if args.out else weights_path(args.kind, args.sensor)
-    for folder in (Path(args.work), out.parent):
+    for folder in (Path(args.work), *([Path(args.out).parent] if args.out else [])):
         try:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -110,10 +113,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     else:
         paths = simulate_training_touches(Path(args.work), args.sensor, args.calibration,
                                           args.per_category, args.touches, args.quiet)
+    with open_dataset(paths[0]) as ds:  # the sensor (a preset or a file's) names the weights
+        sensor_name = str(ds.sensor.get("name"))
+    out = Path(args.out) if args.out else weights_path(args.kind, sensor_name)
+    out.parent.mkdir(parents=True, exist_ok=True)
     if args.kind == "mlp-poisson":
         from reconstruct.perception.train_mlp import train_mlp_poisson
 
-        entry = train_mlp_poisson(paths, out, seed=args.seed)
+        entry = train_mlp_poisson(paths, out, seed=args.seed, steps=args.steps or 4000)
         check = [Path(p) for p in args.validate.split(",")] if args.validate else paths
         entry["validation"] = _validation(f"mlp-poisson:{out}", check)
         _add_manifest(out, entry)
@@ -126,8 +133,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
             write_weights,
         )
 
-        data = load_touch_images(paths, args.sensor)
-        config = UNetTrainConfig(steps=args.steps, seed=args.seed)
+        data = load_touch_images(paths, sensor_name)
+        config = UNetTrainConfig(steps=args.steps or 3000, seed=args.seed)
         bar = tqdm(total=config.steps, desc="unet", unit="step", disable=args.quiet)
 
         def progress(step: int, losses: dict[str, float]) -> None:
@@ -136,7 +143,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
         payload = train_unet(data, config, Path(args.work) / f"{out.stem}.ckpt", progress)
         bar.close()
-        entry = write_weights(payload, args.sensor, out, [str(p) for p in paths],
+        entry = write_weights(payload, sensor_name, out, [str(p) for p in paths],
                               choose_mask_logit(payload, data))
         entry["validation"] = _validation(f"unet:{out}", paths)
         _add_manifest(out, entry)
@@ -153,32 +160,173 @@ def _add_manifest(out: Path, entry: dict) -> None:
     manifest.write_text(json.dumps(entries, indent=1, sort_keys=True) + "\n")
 
 
-def _cmd_eval(args: argparse.Namespace) -> int:
+def _touch_rows(name: str, ds, touches: int) -> dict[str, dict[str, float]]:  # noqa: ANN001
+    """Per category (and ``all``): depth MAE, median normal error, mask IoU, ms per image."""
     import numpy as np
 
     from reconstruct.perception.evaluate import touch_scores
-    from tactbench.dataset import open_dataset
 
     rows: dict[str, dict[str, list]] = {}
+    for oid in ds.object_ids:
+        rec = ds.read(oid, min(touches, ds.n_touches(oid)))
+        s = touch_scores(name, rec.touches, ds.sensor)
+        row = rows.setdefault(rec.category, {"mae": [], "deg": [], "iou": [], "ms": []})
+        row["mae"].extend(s["depth_mae_um"])
+        row["deg"].extend(s["normal_deg"])
+        row["iou"].extend(s["iou"])
+        row["ms"].append(float(s["ms_per_image"]))
+    everything = {k: sum((r[k] for r in rows.values()), []) for k in ("mae", "deg", "iou", "ms")}
+    return {cat: {"touches": len(r["iou"]), "depth_mae_um": float(np.nanmean(r["mae"])),
+                  "normal_median_deg": float(np.nanmedian(r["deg"])),
+                  "iou": float(np.mean(r["iou"])), "ms_per_image": float(np.mean(r["ms"]))}
+            for cat, r in [*sorted(rows.items()), ("all", everything)]}
+
+
+def _press_row(name: str, ds) -> dict[str, float]:  # noqa: ANN001
+    """Ball-cap figures of ``name`` on a press dataset's held-out presses."""
+    import numpy as np
+
+    from reconstruct.perception.evaluate import CAP_FRACTION, press_scores
+    from tactbench.dataset.presses import press_objects
+
+    held = press_objects(ds, "heldout")
+    if not held:
+        raise TactbenchError(f"{ds.path} holds no held-out presses; write it with "
+                             "`tactbench calibrate --holdout 0.2 --presses-out`")
+    objects = ds.attrs["presses"]["objects"]
+    s: dict[str, list] = {"rmse": [], "peak": [], "deg": [], "ms": []}
+    for oid in held:
+        r = press_scores(name, ds.read(oid).touches, ds.sensor, objects[oid]["circles"])
+        s["rmse"].extend(r["depth_rmse_mm"])
+        s["peak"].extend(r["peak_rel_err"])
+        s["deg"].extend(r["normal_deg"])
+        s["ms"].append(float(r["ms_per_image"]))
+    return {"presses": len(s["rmse"]), "cap_fraction": CAP_FRACTION,
+            "depth_rmse_mm": float(np.mean(s["rmse"])),
+            "peak_rel_err": float(np.mean(s["peak"])),
+            "normal_median_deg": float(np.nanmedian(s["deg"])),
+            "ms_per_image": float(np.mean(s["ms"]))}
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from tactbench.dataset import open_dataset
+
+    names = [n.strip() for n in str(args.perception).split(",")]
+    if not all(names):
+        raise TactbenchError(f"--perception {args.perception!r} names an empty perception; "
+                             "give e.g. unet or mlp-poisson:FILE.pt")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     with open_dataset(args.data) as ds:
-        for oid in ds.object_ids:
-            rec = ds.read(oid, min(args.touches, ds.n_touches(oid)))
-            s = touch_scores(args.perception, rec.touches, ds.sensor)
-            row = rows.setdefault(rec.category, {"mae": [], "deg": [], "iou": [], "ms": []})
-            row["mae"].extend(s["depth_mae_um"])
-            row["deg"].extend(s["normal_deg"])
-            row["iou"].extend(s["iou"])
-            row["ms"].append(float(s["ms_per_image"]))
-    print(f"perception {args.perception} on {args.data} (first {args.touches} touches)\n")
-    print("| category | touches | depth MAE (um) | median normal error (deg) | mask IoU "
-          "| ms/image |")
-    print("|---|---|---|---|---|---|")
-    keys = ("mae", "deg", "iou", "ms")
-    everything = {k: sum((r[k] for r in rows.values()), []) for k in keys}
-    for name, r in [*sorted(rows.items()), ("all", everything)]:
-        print(f"| {name} | {len(r['iou'])} | {np.nanmean(r['mae']):.1f} | "
-              f"{np.nanmedian(r['deg']):.2f} | {np.mean(r['iou']):.3f} | {np.mean(r['ms']):.1f} |")
+        presses = "presses" in ds.attrs
+        results = {n: _press_row(n, ds) if presses else _touch_rows(n, ds, args.touches)
+                   for n in names}
+    if presses:
+        print(f"held-out ball presses of {args.data}: depth RMSE inside 0.85 of the contact "
+              "radius, peak-depth error relative to the press depth\n")
+        print("| perception | presses | depth RMSE (mm) | peak-depth error | median normal "
+              "error (deg) | ms/image |")
+        print("|---|---|---|---|---|---|")
+        for n, r in results.items():
+            print(f"| {n} | {r['presses']} | {r['depth_rmse_mm']:.3f} | "
+                  f"{100 * r['peak_rel_err']:.1f} % | {r['normal_median_deg']:.2f} | "
+                  f"{r['ms_per_image']:.1f} |")
+    else:
+        for n, rows in results.items():
+            print(f"perception {n} on {args.data} (first {args.touches} touches)\n")
+            print("| category | touches | depth MAE (um) | median normal error (deg) | mask IoU "
+                  "| ms/image |")
+            print("|---|---|---|---|---|---|")
+            for cat, r in rows.items():
+                print(f"| {cat} | {r['touches']} | {r['depth_mae_um']:.1f} | "
+                      f"{r['normal_median_deg']:.2f} | {r['iou']:.3f} | "
+                      f"{r['ms_per_image']:.1f} |")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"data": str(args.data), "perception": results},
+                                              indent=1) + "\n")
+        print(f"wrote {args.json}")
     return 0
+
+
+def _read_rgb(path: Path, what: str):  # noqa: ANN202 - an (H, W, 3) uint8 array
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise TactbenchError(f"cannot read {what} {path}; give a PNG or JPG file")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def _preview(rgb, height, mask):  # noqa: ANN001, ANN202
+    """image | indentation (colour-mapped, 0 to its maximum) | mask, as one BGR image."""
+    import cv2
+    import numpy as np
+
+    top = float(height.max()) or 1.0
+    depth = cv2.applyColorMap(np.uint8(np.clip(height / top, 0, 1) * 255), cv2.COLORMAP_VIRIDIS)
+    masked = np.repeat(mask[..., None].astype(np.uint8) * 255, 3, axis=-1)
+    return np.concatenate([cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), depth, masked], axis=1)
+
+
+def _cmd_perceive(args: argparse.Namespace) -> int:
+    import cv2
+    import numpy as np
+
+    from reconstruct.perception import load_perception, split_name
+    from tactbench.dataset.sensors import sensor_description
+
+    sensor = sensor_description(args.sensor)
+    kind, _ = split_name(args.perception)
+    if kind == "oracle":
+        raise TactbenchError("the oracle perception needs simulated maps; give --perception "
+                             "unet, mlp-poisson or KIND:PATH")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TactbenchError(f"cannot create {out} ({exc.strerror}); pass a writable --out"
+                             ) from None
+    size = (sensor["rows"], sensor["cols"])
+    frame = _read_rgb(Path(args.no_contact), "--no-contact frame")
+    if frame.shape[:2] != size:
+        raise TactbenchError(f"--no-contact {args.no_contact} is {frame.shape[1]}x"
+                             f"{frame.shape[0]} px but sensor {sensor['name']} is {size[1]}x"
+                             f"{size[0]}; give a frame of this sensor or the matching --sensor")
+    images = []
+    for p in args.images:
+        img = _read_rgb(Path(p), "image")
+        if img.shape[:2] != size:
+            raise TactbenchError(f"image {p} is {img.shape[1]}x{img.shape[0]} px but sensor "
+                                 f"{sensor['name']} is {size[1]}x{size[0]}; give images of "
+                                 "this sensor or the matching --sensor")
+        images.append(img)
+    perception = load_perception(args.perception, sensor)
+    for p, img in zip(args.images, images, strict=True):
+        geo = perception(img[None], frame)
+        stem = out / Path(p).stem
+        np.savez_compressed(f"{stem}.npz", height=geo.height[0], normal=geo.normal[0],
+                            mask=geo.mask[0])
+        cv2.imwrite(f"{stem}.png", _preview(img, geo.height[0], geo.mask[0]))
+        print(f"{stem}.npz: peak indentation {geo.height[0].max() * 1e3:.3f} mm, "
+              f"{int(geo.mask[0].sum())} contact pixels")
+    return 0
+
+
+def add_perceive_command(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``perceive``: a real sensor's images -> indentation, normals, contact mask."""
+    p = subparsers.add_parser(
+        "perceive", help="turn tactile images into gel indentation, normals and contact mask",
+        description="For each image, write NAME.npz (height: gel indentation in metres (H, W) "
+        "float32; normal (H, W, 3); mask (H, W) bool) and NAME.png (image | indentation | "
+        "mask) into --out.")
+    p.add_argument("images", nargs="+", help="tactile images (PNG/JPG) of the sensor")
+    p.add_argument("--no-contact", required=True, metavar="FRAME",
+                   help="the sensor's image with nothing touching it")
+    p.add_argument("--sensor", default="gelsight-mini", help="preset or JSON sensor file")
+    p.add_argument("--perception", default="mlp-poisson",
+                   help="unet | mlp-poisson | KIND:PATH (weights of `perception train`)")
+    p.add_argument("--out", default="perceived", help="output folder")
+    p.set_defaults(func=_cmd_perceive)
 
 
 def add_perception_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -194,7 +342,8 @@ def add_perception_commands(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--work", default="perception_work", help="training touches, checkpoints")
     t.add_argument("--per-category", type=int, default=10, help="objects per category/variant")
     t.add_argument("--touches", type=int, default=12, help="touches per object")
-    t.add_argument("--steps", type=int, default=3000, help="U-Net optimiser steps")
+    t.add_argument("--steps", type=int, default=None,
+                   help="optimiser steps (default: U-Net 3000, mlp-poisson 4000)")
     t.add_argument("--presses", type=int, default=60,
                    help="synthetic ball presses for mlp-poisson (without --data)")
     t.add_argument("--validate", default=None,
@@ -206,7 +355,11 @@ def add_perception_commands(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=_cmd_train)
     e = sub.add_parser("eval", help="accuracy of a perception on a dataset, per category")
-    e.add_argument("--data", required=True, help="dataset written by `tactbench generate`")
-    e.add_argument("--perception", default="unet", help="unet | mlp-poisson | KIND:PATH")
+    e.add_argument("--data", required=True,
+                   help="dataset written by `tactbench generate`, or a press dataset of "
+                   "`tactbench calibrate --presses-out` (scored on its held-out presses)")
+    e.add_argument("--perception", default="unet",
+                   help="unet | mlp-poisson | KIND:PATH, or a comma list of them")
     e.add_argument("--touches", type=int, default=20, help="first touches of each object")
+    e.add_argument("--json", default=None, metavar="FILE", help="also write the figures as JSON")
     e.set_defaults(func=_cmd_eval)

@@ -3,8 +3,9 @@
 Any tactbench dataset (schema v2) is training data: each touch gives its image, the no-contact
 frame and the gel surface that was rendered (``gel``), whose central differences are the
 per-pixel gradient targets. Simulated touches give the shipped default; ball presses of a real
-sensor, written as a dataset by ``tactbench calibrate --presses-out``, give a sensor's own.
-The contact-mask fraction is then chosen on the same touches (best mean IoU with ``mask``).
+sensor, written as a dataset by ``tactbench calibrate --presses-out``, give a sensor's own (its
+training presses only: the held-out ones stay for ``perception eval``). The contact-mask
+fraction is then chosen on the same touches (best mean IoU with ``mask``).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from reconstruct.perception.mlp_poisson import (
     pixel_features,
 )
 from tactbench.dataset import open_dataset
+from tactbench.dataset.presses import press_objects
 from tactbench.errors import TactbenchError
 
 MASK_FRACTIONS = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5)
@@ -41,7 +43,7 @@ def gradient_samples(paths: Sequence[Path], per_touch: int, seed: int,
             if sensor is not None and ds.sensor != sensor:
                 raise TactbenchError(f"{path} is of another sensor; fit one sensor at a time")
             sensor = ds.sensor
-            for oid in ds.object_ids:
+            for oid in press_objects(ds, "train"):
                 t = ds.read(oid).touches
                 if t.no_contact is None:
                     raise TactbenchError(f"{path} has no no-contact frames (schema v1); "
@@ -96,7 +98,7 @@ def choose_mask_fraction(perception: MLPPoisson, paths: Sequence[Path], touches:
     scores = np.zeros(len(MASK_FRACTIONS))
     for path in paths:
         with open_dataset(path) as ds:
-            for oid in ds.object_ids:
+            for oid in press_objects(ds, "train"):
                 t = ds.read(oid, min(touches, ds.n_touches(oid))).touches
                 height = raw(t.rgb, t.no_contact).height
                 top = height.reshape(len(t), -1).max(axis=1)[:, None, None]

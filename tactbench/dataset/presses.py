@@ -92,6 +92,14 @@ def press_record(images: Sequence[np.ndarray], background: np.ndarray,
                         touches=touches)
 
 
+def press_set_record(presses: PressSet, ball: Ball, gels: np.ndarray | None = None,
+                     object_id: str = "ball-presses") -> ObjectRecord:
+    """The record of a press set: each press ``ball.depth(a)`` deep at its circle's centre."""
+    caps = [(cx, cy, ball.depth(a)) for cx, cy, a in presses.circles]
+    return press_record(list(presses.images), presses.background, caps, ball.radius,
+                        ball.sensor, gels, object_id)
+
+
 def write_press_dataset(out: Path, presses: PressSet, ball: Ball, holdout: float, seed: int,
                         gels: np.ndarray | None = None) -> dict[str, list[str]]:
     """Write ``presses`` as a press dataset (one object per non-empty split); returns the
@@ -111,11 +119,9 @@ def write_press_dataset(out: Path, presses: PressSet, ball: Ball, holdout: float
         for split, idx in index.items():
             if not len(idx):
                 continue
-            sub = presses.subset(idx)
-            caps = [(cx, cy, ball.depth(a)) for cx, cy, a in sub.circles]
-            writer.write(press_record(list(sub.images), presses.background, caps, ball.radius,
-                                      ball.sensor, None if gels is None else gels[idx],
-                                      press_object_id(split)))
+            writer.write(press_set_record(presses.subset(idx), ball,
+                                          None if gels is None else gels[idx],
+                                          press_object_id(split)))
     return {split: [presses.names[i] for i in idx] for split, idx in index.items()}
 
 

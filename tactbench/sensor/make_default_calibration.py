@@ -3,10 +3,13 @@
     python -m tactbench.sensor.make_default_calibration [--sensor gelsight-mini | all]
         [--out DIR] [--n-images 60] [--seed 0] [--bins 120]
 
-Each table is fitted (tactbench.sensor.calibrate.synthetic_calibration) to ball presses rendered
-with the physical gel model, then checked on 10 held-out presses (another seed) against the
-noise-free physical model. The README in the output folder is rewritten from the metadata of
-every table there.
+A preset with a real press set (``REAL_SETS``: GelSight R1.5, from the taxim wheel) is fitted to
+those real presses as ``tactbench calibrate`` fits them (a seeded fifth held out, the ball radius
+measured, the deformation's kernel scale fitted) and scored on the held-out presses beside
+Taxim's own table. The others are fitted (tactbench.sensor.calibrate.synthetic_calibration) to
+ball presses rendered with the physical gel model, then checked on 10 held-out presses (another
+seed) against the noise-free physical model. The README in the output folder is rewritten from
+the metadata of every table there.
 """
 
 from __future__ import annotations
@@ -25,6 +28,33 @@ from tactbench.sensor.physical import PhysicalGelModel
 from tactbench.sensor.presets import SENSORS, get_sensor
 
 COMMAND = "python -m tactbench.sensor.make_default_calibration"
+# Presets whose shipped table comes from real presses: preset -> (Taxim set, nominal ball radius).
+# gelsight-mini stays synthetic: Taxim's 24 Mini presses sit near the image centre at 640x480,
+# not the preset's 320x240 over 20 x 15 mm (docs/real-sensors.md).
+REAL_SETS = {"gelsight-r1.5": ("gelsight", 2e-3)}
+
+
+def make_real_table(sensor_name: str, seed: int) -> CalibrationTable:
+    """Fit ``sensor_name``'s table to its real presses; meta holds origin, licence and the
+    held-out comparison with Taxim's own table."""
+    from tactbench.sensor.fit_report import Ball, calibrate_press_set
+    from tactbench.sensor.press_sets import read_datapack
+    from tactbench.sensor.taxim_data import TAXIM_LICENCE, TAXIM_VERSION, taxim_set
+
+    sensor = get_sensor(sensor_name)
+    set_name, radius = REAL_SETS[sensor_name]
+    folder = taxim_set(set_name)
+    presses = read_datapack(folder / "dataPack.npz", sensor, radius)
+    taxim = load_calibration(folder / "polycalib.npz", sensor)
+    table, report = calibrate_press_set(presses, Ball(radius, sensor), holdout=0.2, seed=seed,
+                                        taxim=taxim, measure_radius=True)
+    meta = {**table.meta, "source": "real",
+            "origin": f"taxim {TAXIM_VERSION} wheel, taxim/calib/{set_name}/dataPack.npz "
+                      f"({len(presses)} real presses)", "licence": TAXIM_LICENCE,
+            "generated_by": f"{COMMAND} --sensor {sensor_name} --seed {seed}",
+            **{f"taxim_heldout_{k}": report["taxim"][k] for k in ("contact", "ring", "image")}}
+    return CalibrationTable(table.bins, table.coeffs, table.rows, table.cols,
+                            np.rint(table.background), table.sensor, meta)
 
 
 def make_table(sensor_name: str, n_images: int, seed: int, bins: int) -> CalibrationTable:
@@ -59,8 +89,9 @@ def write_readme(folder: Path) -> Path:
     lines = [
         "# Shipped calibration tables",
         "",
-        "Made by this project's own code, no third-party data: `" + COMMAND + " --sensor all`",
-        "regenerates every file here (deterministic for a given seed).",
+        "Made by this project's own code: `" + COMMAND + " --sensor all` regenerates every",
+        "file here (deterministic for a given seed). The synthetic tables use no third-party",
+        "data; the real ones are fitted to Taxim's real presses (below).",
         "",
         "## How they are made",
         "",
@@ -91,18 +122,28 @@ def write_readme(folder: Path) -> Path:
         "",
         "Azimuths: image-plane direction towards each light, 0 deg = +columns, 90 deg = +rows.",
         "",
-        "## Tables",
+        "## Synthetic tables",
         "",
         "| file | image (rows x cols) | bins | presses | samples | fit RMSE | held-out MAE "
         "(max) | zero table MAE | circle centre err max / radius err mean (px) | size |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    real_rows = []
     for name in SENSORS:
         path = folder / f"{name}.npz"
         if not path.is_file():
             continue
         t = load_calibration(path, get_sensor(name))
         m = t.meta
+        if m.get("source") == "real":
+            real_rows.append(
+                f"| `{path.name}` | {t.rows} x {t.cols} | {t.bins} | {m.get('origin')} | "
+                f"{m.get('licence')} | {m.get('n_images')} / {m.get('n_heldout')} | "
+                f"{m.get('ball_radius_m', 0) * 1e3:.3g} | {m.get('deformation_kernel_scale')} | "
+                f"{m.get('heldout_contact')} / {m.get('heldout_ring')} / "
+                f"{m.get('heldout_image')} | {m.get('taxim_heldout_contact')} / "
+                f"{m.get('taxim_heldout_ring')} / {m.get('taxim_heldout_image')} |")
+            continue
         lines.append(
             f"| `{path.name}` | {t.rows} x {t.cols} | {t.bins} | {m.get('n_images')} | "
             f"{m.get('n_samples')} | {m.get('fit_rmse')} | {m.get('heldout_mae')} "
@@ -110,6 +151,21 @@ def write_readme(folder: Path) -> Path:
             f"{m.get('circle_centre_err_px_max')} / {m.get('circle_radius_err_px_mean')} | "
             f"{path.stat().st_size / 1e6:.2f} MB |")
     lines += [
+        "",
+        "## Tables fitted to real presses",
+        "",
+        "Fitted by `tactbench calibrate --presses dataPack.npz --ball-radius auto:2mm` on the",
+        "real presses of the taxim wheel (installed with `pip install 'tactbench[real]'`, never",
+        "copied here): a seeded fifth of the presses is held out, the ball radius and the gel",
+        "deformation's kernel scale are chosen on the rest, and the held-out presses are",
+        "re-simulated with this table and with Taxim's own `polycalib.npz` (same gels, same",
+        "background). Mean absolute error in grey levels inside the contact / in the ring out",
+        "to twice its radius / over the image (docs/real-sensors.md).",
+        "",
+        "| file | image (rows x cols) | bins | origin | licence | presses fitted / held out "
+        "| ball radius (mm) | kernel scale | held-out MAE | Taxim's table |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+        *real_rows,
         "",
         "Errors are in grey levels (0-255). The fit RMSE includes the 1-level camera noise and",
         "uint8 rounding of the training frames; the held-out MAE compares two uint8 images, so",
@@ -151,12 +207,20 @@ def main(argv: list[str] | None = None) -> int:
     folder = args.out or assets_dir() / "calibration"
     for name in names:
         start = time.perf_counter()
-        table = make_table(name, args.n_images, args.seed, args.bins)
+        if name in REAL_SETS:
+            table = make_real_table(name, args.seed)
+            m = table.meta
+            summary = (f"real presses, held-out contact/ring MAE {m['heldout_contact']} / "
+                       f"{m['heldout_ring']} (Taxim's table {m['taxim_heldout_contact']} / "
+                       f"{m['taxim_heldout_ring']})")
+        else:
+            table = make_table(name, args.n_images, args.seed, args.bins)
+            m = table.meta
+            summary = (f"fit RMSE {m['fit_rmse']}, held-out MAE {m['heldout_mae']} (zero "
+                       f"table {m['heldout_mae_zero_table']})")
         path = save_calibration(table, folder / f"{name}.npz")
-        m = table.meta
-        print(f"{path}: fit RMSE {m['fit_rmse']}, held-out MAE {m['heldout_mae']} "
-              f"(zero table {m['heldout_mae_zero_table']}), "
-              f"{path.stat().st_size / 1e6:.2f} MB, {time.perf_counter() - start:.1f} s")
+        print(f"{path}: {summary}, {path.stat().st_size / 1e6:.2f} MB, "
+              f"{time.perf_counter() - start:.1f} s")
     print(write_readme(folder))
     return 0
 

@@ -6,18 +6,20 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from tactbench.sensor.presses import synthetic_presses
 
 from reconstruct.perception.train_mlp import train_mlp_poisson
 from tactbench.dataset import DatasetWriter
+from tactbench.dataset.presses import press_set_record, synthetic_press_set
 from tactbench.sensor.calibration import load_calibration
+from tactbench.sensor.fit_report import Ball
 from tactbench.sensor.presets import get_sensor
 
 SENSOR = get_sensor("gelsight-mini")
 
 
 def write_presses(path: Path, n: int, seed: int) -> Path:
-    record = synthetic_presses(SENSOR, load_calibration("default", SENSOR), n, seed)
+    presses, gels = synthetic_press_set(SENSOR, load_calibration("default", SENSOR), n, seed)
+    record = press_set_record(presses, Ball(2e-3, SENSOR), gels)
     with DatasetWriter(path, {"sensor": SENSOR.to_dict()}) as writer:
         writer.write(record)
     return path
