@@ -93,9 +93,12 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         print(f"wrote {figure}")
     if args.presses_out:
         from tactbench.dataset.presses import write_press_dataset
+        from tactbench.sensor.deformation import DeformationConfig, calibrated_deformation
+        from tactbench.sensor.fit_report import press_gels
 
+        gels = press_gels(presses, ball, calibrated_deformation(DeformationConfig(), table.meta))
         split = write_press_dataset(Path(args.presses_out), presses, ball, args.holdout,
-                                    args.seed)
+                                    args.seed, gels)
         print(f"wrote {args.presses_out}: {len(split['train'])} training and "
               f"{len(split['heldout'])} held-out presses")
     return 0

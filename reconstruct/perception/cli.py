@@ -54,8 +54,9 @@ def simulate_presses(work: Path, sensor: str, calibration: str, n: int, quiet: b
     if out.is_file():
         return out
     work.mkdir(parents=True, exist_ok=True)
+    # --holdout 0: the shipped weights were fitted on all n presses (reproduced exactly)
     cmd = [sys.executable, "-m", "tactbench", "calibrate", "--synthetic", str(n), "--sensor",
-           sensor, "--table", calibration, "--presses-out", str(out)]
+           sensor, "--table", calibration, "--holdout", "0", "--presses-out", str(out)]
     if subprocess.run(cmd, check=False, capture_output=quiet).returncode:
         raise TactbenchError(f"rendering the synthetic presses {out} failed")
     return out

@@ -4,9 +4,10 @@ A press of a ball of radius R, ``depth`` deep at pixel centre (cx, cy), indents 
 spherical cap ``sqrt(R^2 - r^2) - (R - depth)``. Its ``depth`` and ``normal`` maps are exact:
 each virtual-camera pixel ray is intersected with the ball (contact where the hit lies in front
 of the undeformed gel plane). Real presses take each press's contact circle (depth from its
-radius a: ``R - sqrt(R^2 - a^2)``); synthetic ones are rendered with the simulator's own
-deformation and optics from a calibration table. Poses are the identity (sensor frame = world
-frame).
+radius a: ``R - sqrt(R^2 - a^2)``) and, as ``gel``, the cap through the deformation fitted with
+their calibration (what mlp-poisson learns gradients from); synthetic ones are rendered with the
+simulator's own deformation and optics from a calibration table. Poses are the identity
+(sensor frame = world frame).
 
 A press dataset holds one object per split, ``presses-train`` and ``presses-heldout`` (the
 seeded split of ``tactbench calibrate --holdout``), and the root attribute ``presses``:

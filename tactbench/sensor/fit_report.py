@@ -95,11 +95,17 @@ def score_presses(presses: PressSet, table: CalibrationTable, ball: Ball,
                                   for n, p in zip(presses.names, per, strict=True)]}
 
 
+def press_gels(presses: PressSet, ball: Ball, deformation: DeformationConfig) -> np.ndarray:
+    """(K, H, W) float32 modelled gel surfaces of the presses: each ball cap through
+    ``deformation`` (for real presses, our best estimate of the gel's shape around the ball)."""
+    return np.stack([deform_gel(*ball.height(c), deformation) for c in presses.circles])
+
+
 def fit_table(presses: PressSet, ball: Ball, bins: int, deformation: DeformationConfig
               ) -> CalibrationTable:
     """A table fitted to ``presses`` through ``deformation``: each contact pixel is binned by
     the slope the optics will compute from the deformed gel (``fit_calibration(gels=...)``)."""
-    gels = [deform_gel(*ball.height(c), deformation) for c in presses.circles]
+    gels = list(press_gels(presses, ball, deformation))
     return fit_calibration(list(presses.images), presses.background, ball.radius, ball.sensor,
                            bins, circles=[tuple(c) for c in presses.circles], gels=gels,
                            **REAL_FIT)
@@ -218,5 +224,5 @@ def format_report(report: dict) -> str:
 
 __all__ = ["KERNEL_SCALES", "KERNEL_SCALE_KEY", "REGIONS", "Ball", "calibrate_press_set",
            "compare_tables", "fit_kernel_scale", "fit_table", "format_report",
-           "measure_ball_radius", "region_errors", "render_press", "score_presses",
+           "measure_ball_radius", "press_gels", "region_errors", "render_press", "score_presses",
            "with_background"]

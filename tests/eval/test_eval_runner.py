@@ -151,7 +151,8 @@ def test_the_method_gets_touches_sensor_and_prompt_only(tiny_dataset, tmp_path, 
     r = load(out, "spy", "box_000", "12")
     assert r["n_touches"] == 8
     assert r["notes"][0] == "only 8 touches stored; used all of them instead of 12"
-    assert r["notes"][1] == ("saw ('TouchSet', ['camera_offset', 'cols', 'name', 'pixel_size', "
+    assert r["notes"][1] == ("saw ('TouchSet', ['camera_offset', 'cols', 'dome_height', 'gel', "
+                             "'name', 'pixel_size', "
                              "'rows'], 'oracle') prompt='a box'")
     assert r["last_progress"] == "50% half way"
 

@@ -125,8 +125,13 @@ def test_shipped_defaults_load(sensor_name):
     table = load_calibration("default", sensor)
     assert table.sensor == sensor_name
     assert (table.rows, table.cols) == (sensor.rows, sensor.cols)
-    assert table.meta["source"] == "synthetic"
-    assert 0 < table.meta["heldout_mae"] < 1.5
+    if sensor_name == "gelsight-r1.5":  # fitted to Taxim's real presses (held-out errors)
+        assert table.meta["source"] == "real" and table.meta["n_heldout"] == 10
+        assert table.meta["heldout_contact"] <= table.meta["taxim_heldout_contact"]
+        assert table.meta["heldout_ring"] <= table.meta["taxim_heldout_ring"]
+    else:
+        assert table.meta["source"] == "synthetic"
+        assert 0 < table.meta["heldout_mae"] < 1.5
 
 
 def _one_line_error(path, sensor) -> str:
