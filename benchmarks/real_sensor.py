@@ -29,8 +29,8 @@ import torch
 
 from reconstruct.perception.evaluate import press_scores
 from reconstruct.perception.train_mlp import train_mlp_poisson
-from tactbench.dataset import open_dataset
-from tactbench.dataset.presses import press_objects, write_press_dataset
+from tactbench.dataset import open_dataset, press_objects
+from tactbench.dataset.presses import write_press_dataset
 from tactbench.sensor.calibration import load_calibration
 from tactbench.sensor.fit_report import Ball, calibrate_press_set, format_report
 from tactbench.sensor.presets import SensorSpec, get_sensor

@@ -135,7 +135,10 @@ def render_touches(
     deformation = calibrated_deformation(config.deformation, calibration.meta)
     gel = np.stack([deform_gel(h, float(d), deformation) for h, d in pairs])
     gel = gel.astype(np.float32)
-    rgb = np.stack([render_tactile(g, calibration, sensor, config.optics, rng) for g in gel])
+    contact = [h > deformation.contact_scale * d for h, d in zip(height, press_depth,
+                                                                  strict=True)]
+    rgb = np.stack([render_tactile(g, calibration, sensor, config.optics, rng, c)
+                    for g, c in zip(gel, contact, strict=True)])
     return gel, rgb
 
 

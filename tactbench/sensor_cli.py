@@ -70,18 +70,23 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         return _synthetic(args, sensor, radius)
     from tactbench.sensor.fit_report import Ball, calibrate_press_set, format_report
     from tactbench.sensor.press_sets import read_press_set
+    from tactbench.sensor.shadow_table import load_shadow_table
 
     taxim = load_calibration(args.compare_taxim, sensor) if args.compare_taxim else None
+    shadows = load_shadow_table(args.shadow_table) if args.shadow_table else None
     presses = read_press_set(sensor, radius, presses=args.presses, images=args.images,
                              background=args.background)
     table, report = calibrate_press_set(presses, Ball(radius, sensor), holdout=args.holdout,
                                         seed=args.seed, bins=args.bins, taxim=taxim,
-                                        measure_radius=auto)
+                                        measure_radius=auto, shadows=shadows)
     ball = Ball(report["ball_radius"], sensor)
     save_calibration(table, args.out)
+    kept = report.get("shadows", {}).get("kept")
     print(f"wrote {args.out} ({table.bins} bins) from {len(report['train'])} of "
           f"{len(presses)} presses; ball radius {ball.radius * 1e3:.3g} mm, deformation "
-          f"kernels x{report['kernel_scale']:g}")
+          f"kernels x{report['kernel_scale']:g}"
+          + ("" if kept is None else f", shadow table {'kept' if kept else 'not kept'} "
+             f"(training error {report['shadows']['train_error']})"))
     if report["heldout"]:
         print(format_report(report))
     if args.report:
@@ -120,7 +125,7 @@ def _figure(presses, report: dict, table, taxim, ball, out: Path) -> None:  # no
         ours = render_press(circle, table, ball, deformation)
         panels = [(real, "real"), (ours, "ours")]
         if taxim is not None:
-            panels.append((render_press(circle, with_background(taxim, table.background), ball,
+            panels.append((render_press(circle, with_background(taxim, table), ball,
                                         deformation), "Taxim's table"))
         diff = np.abs(ours.astype(np.float32) - real.astype(np.float32)).mean(-1)
         panels.append((diff, "|ours - real| (grey)"))
@@ -176,6 +181,9 @@ def add_sensor_commands(sub: argparse._SubParsersAction) -> None:
     cal.add_argument("--bins", type=int, default=125, help="table bins per angle (Taxim: 125)")
     cal.add_argument("--compare-taxim", default=None, metavar="POLYCALIB",
                      help="also score this Taxim polycalib.npz on the same held-out presses")
+    cal.add_argument("--shadow-table", default=None, metavar="SHADOWTABLE",
+                     help="Taxim's measured shadowTable.npz: kept with the table (and rendered "
+                     "by generate) when it lowers the training presses' error")
     cal.add_argument("--report", default=None, metavar="FILE.json",
                      help="write the held-out comparison as JSON")
     cal.add_argument("--figure", default=None, metavar="PNG",

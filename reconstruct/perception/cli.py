@@ -69,8 +69,7 @@ def _validation(name: str, paths: list[Path]) -> dict:
     import numpy as np
 
     from reconstruct.perception.evaluate import touch_scores
-    from tactbench.dataset import open_dataset
-    from tactbench.dataset.presses import press_objects
+    from tactbench.dataset import open_dataset, press_objects
 
     scores: dict[str, list] = {"depth_mae_um": [], "normal_deg": [], "iou": []}
     for path in paths:
@@ -188,7 +187,7 @@ def _press_row(name: str, ds) -> dict[str, float]:  # noqa: ANN001
     import numpy as np
 
     from reconstruct.perception.evaluate import CAP_FRACTION, press_scores
-    from tactbench.dataset.presses import press_objects
+    from tactbench.dataset import press_objects
 
     held = press_objects(ds, "heldout")
     if not held:
@@ -274,7 +273,7 @@ def _cmd_perceive(args: argparse.Namespace) -> int:
     import numpy as np
 
     from reconstruct.perception import load_perception, split_name
-    from tactbench.dataset.sensors import sensor_description
+    from tactbench.dataset import sensor_description
 
     sensor = sensor_description(args.sensor)
     kind, _ = split_name(args.perception)

@@ -25,8 +25,7 @@ from reconstruct.perception.mlp_poisson import (
     deformed_box,
     pixel_features,
 )
-from tactbench.dataset import open_dataset
-from tactbench.dataset.presses import press_objects
+from tactbench.dataset import open_dataset, press_objects
 from tactbench.errors import TactbenchError
 
 MASK_FRACTIONS = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5)

@@ -12,6 +12,8 @@ from tactbench.dataset.schema import (
     TOUCH_FIELDS,
     FieldSpec,
 )
+from tactbench.dataset.sensors import sensor_description
+from tactbench.dataset.splits import press_objects
 from tactbench.dataset.writer import DatasetWriter, ordered_ids, write_part
 
 __all__ = [
@@ -26,5 +28,7 @@ __all__ = [
     "TouchSet",
     "open_dataset",
     "ordered_ids",
+    "press_objects",
+    "sensor_description",
     "write_part",
 ]

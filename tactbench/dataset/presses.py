@@ -18,13 +18,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import trimesh
 
-from tactbench.dataset.reader import Dataset
 from tactbench.dataset.records import ObjectRecord, TouchSet
+from tactbench.dataset.splits import SPLITS, press_object_id
 from tactbench.dataset.writer import DatasetWriter
 from tactbench.sensor.calibrate import random_presses
 from tactbench.sensor.calibration import CalibrationTable
@@ -36,11 +35,6 @@ from tactbench.sensor.presets import SensorSpec
 from tactbench.sensor.press_sets import PressSet, split_presses
 
 MASK_THRESHOLD = 1e-5  # metres, as the contact stage's default
-SPLITS = ("train", "heldout")
-
-
-def press_object_id(split: str) -> str:
-    return f"presses-{split}"
 
 
 def _camera_maps(sensor: SensorSpec, centre: tuple[float, float], radius: float,
@@ -124,16 +118,6 @@ def write_press_dataset(out: Path, presses: PressSet, ball: Ball, holdout: float
                                           None if gels is None else gels[idx],
                                           press_object_id(split)))
     return {split: [presses.names[i] for i in idx] for split, idx in index.items()}
-
-
-def press_objects(ds: Dataset, split: str) -> list[str]:
-    """The object ids of ``split`` in a press dataset; every object of any other dataset
-    counts as training data and none as held out."""
-    info: Any = ds.attrs.get("presses")
-    objects = info.get("objects") if isinstance(info, dict) else None
-    if not isinstance(objects, dict):
-        return list(ds.object_ids) if split == "train" else []
-    return [oid for oid in ds.object_ids if objects.get(oid, {}).get("split") == split]
 
 
 def synthetic_press_set(sensor: SensorSpec, calibration: CalibrationTable, n: int, seed: int,

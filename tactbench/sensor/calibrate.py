@@ -334,10 +334,13 @@ def fit_calibration(images: Sequence[np.ndarray], background: np.ndarray, ball_r
 
 def random_presses(sensor: SensorSpec, n: int, rng: np.random.Generator, radius_m: float = 2e-3,
                    depth_range: tuple[float, float] = (0.5e-3, 2.0e-3)) -> list[tuple]:
-    """n random ball presses (cx, cy, depth) with the whole contact circle inside the image."""
+    """n random ball presses (cx, cy, depth) with the whole contact circle inside the image;
+    depths uniform in ``depth_range``, capped at the ball's radius (its equator)."""
+    hi = min(depth_range[1], radius_m)
+    lo = min(depth_range[0], 0.5 * hi)
     presses = []
     for _ in range(n):
-        depth = float(rng.uniform(*depth_range))
+        depth = float(rng.uniform(lo, hi))
         a = np.sqrt(2 * radius_m * depth - depth * depth) / sensor.pixel_size + 3
         cx = float(rng.uniform(a, sensor.cols - 1 - a))
         cy = float(rng.uniform(a, sensor.rows - 1 - a))

@@ -22,6 +22,7 @@ import numpy as np
 from tactbench.assets import assets_dir
 from tactbench.errors import TactbenchError
 from tactbench.sensor.presets import SensorSpec
+from tactbench.sensor.shadow_table import ShadowTable, shadow_table_from_arrays
 
 # Taxim's published tables carry no image size; its code renders them at 480 x 640.
 TAXIM_SHAPE = (480, 640)
@@ -29,6 +30,7 @@ TAXIM_SHAPE = (480, 640)
 TAXIM_FLAT_BACKGROUND = (128.0, 128.0, 128.0)
 
 _OWN_KEYS = {"coeffs", "bins", "rows", "cols", "background", "sensor", "meta"}
+SHADOW_KEYS = ("shadow_values", "shadow_directions")  # optional: the table's measured shadows
 _TAXIM_KEYS = {"bins", "grad_r", "grad_g", "grad_b"}
 
 
@@ -44,6 +46,8 @@ class CalibrationTable:
         background: (rows, cols, 3) float32 no-contact frame, RGB, grey levels in [0, 255].
         sensor: sensor preset name.
         meta: provenance and fit statistics (JSON-serialisable, flat).
+        shadows: the sensor's measured shadows (Taxim's shadow table), rendered with every
+            image of this table; None: none (``OpticsConfig.shadows`` may add modelled ones).
     """
 
     bins: int
@@ -53,6 +57,7 @@ class CalibrationTable:
     background: np.ndarray
     sensor: str
     meta: dict = field(default_factory=dict)
+    shadows: ShadowTable | None = None
 
     def __post_init__(self) -> None:
         coeffs = np.ascontiguousarray(self.coeffs, dtype=np.float32)
@@ -84,7 +89,7 @@ class CalibrationTable:
 
     def __reduce__(self):  # pickle the fields only; the derived layout is rebuilt
         return (CalibrationTable, (self.bins, self.coeffs, self.rows, self.cols,
-                                   self.background, self.sensor, self.meta))
+                                   self.background, self.sensor, self.meta, self.shadows))
 
     @property
     def coeffs_by_term(self) -> np.ndarray:
@@ -124,7 +129,9 @@ def rescale_table(table: CalibrationTable, rows: int, cols: int) -> CalibrationT
     background = cv2.resize(np.asarray(table.background), (cols, rows),
                             interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
     meta = {**table.meta, "rescaled_from": f"{table.rows}x{table.cols}"}
-    return CalibrationTable(table.bins, coeffs, rows, cols, background, table.sensor, meta)
+    # the shadow rays step in fractions of the image width: they need no rescaling
+    return CalibrationTable(table.bins, coeffs, rows, cols, background, table.sensor, meta,
+                            table.shadows)
 
 
 def save_calibration(table: CalibrationTable, path: str | Path) -> Path:
@@ -134,10 +141,13 @@ def save_calibration(table: CalibrationTable, path: str | Path) -> Path:
         raise TactbenchError(f"calibration output {path} must end in .npz; rename it")
     path.parent.mkdir(parents=True, exist_ok=True)
     background = np.clip(np.rint(table.background), 0, 255).astype(np.uint8)
+    shadows = {} if table.shadows is None else {
+        SHADOW_KEYS[0]: table.shadows.values, SHADOW_KEYS[1]: table.shadows.directions}
     np.savez_compressed(
         path, coeffs=table.coeffs.astype(np.float32), bins=np.int64(table.bins),
         rows=np.int64(table.rows), cols=np.int64(table.cols), background=background,
         sensor=np.str_(table.sensor), meta=np.str_(json.dumps(table.meta, sort_keys=True)),
+        **shadows,
     )
     return path
 
@@ -196,8 +206,12 @@ def _from_own(data: dict[str, np.ndarray], path: Path) -> CalibrationTable:
         )
     if not isinstance(meta, dict):
         raise TactbenchError(f"calibration file {path} has non-dict meta; regenerate it")
+    shadows = None
+    if SHADOW_KEYS[0] in data:
+        shadows = shadow_table_from_arrays(data[SHADOW_KEYS[0]], data[SHADOW_KEYS[1]], path)
     try:
-        return CalibrationTable(bins, coeffs, rows, cols, background, str(data["sensor"]), meta)
+        return CalibrationTable(bins, coeffs, rows, cols, background, str(data["sensor"]), meta,
+                                shadows)
     except TactbenchError as err:
         raise TactbenchError(f"calibration file {path}: {err}") from None
 

@@ -16,7 +16,7 @@ Near a = R the depth is fixed poorly by the radius: dd/da = a / sqrt(R^2 - a^2).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -34,6 +34,7 @@ from tactbench.sensor.optics import OpticsConfig, render_tactile
 from tactbench.sensor.physical import ball_press_height
 from tactbench.sensor.presets import SensorSpec
 from tactbench.sensor.press_sets import PressSet, split_presses
+from tactbench.sensor.shadow_table import ShadowTable
 
 REGIONS = ("contact", "ring", "image")
 KERNEL_SCALES = (0.25, 0.35, 0.5, 0.7, 1.0)  # candidates of fit_kernel_scale
@@ -70,7 +71,7 @@ def render_press(circle: Sequence[float], table: CalibrationTable, ball: Ball,
     """(H, W, 3) uint8 noise-free simulated image of a press with ``circle``."""
     height, depth = ball.height(circle)
     return render_tactile(deform_gel(height, depth, deformation), table, ball.sensor,
-                          NOISE_FREE, None)
+                          NOISE_FREE, None, height > deformation.contact_scale * depth)
 
 
 def region_errors(sim: np.ndarray, real: np.ndarray, circle: Sequence[float]) -> dict:
@@ -112,25 +113,25 @@ def fit_table(presses: PressSet, ball: Ball, bins: int, deformation: Deformation
 
 
 def fit_kernel_scale(presses: PressSet, ball: Ball, bins: int,
-                     scales: Sequence[float] = KERNEL_SCALES
+                     scales: Sequence[float] = KERNEL_SCALES, shadows: ShadowTable | None = None
                      ) -> tuple[float, dict[float, float], CalibrationTable]:
     """The deformation kernel scale whose fitted table reproduces the training ``presses``
-    with the least mean (contact + ring) error; that error per candidate; the table."""
+    with the least mean (contact + ring) error, rendered with ``shadows``; that error per
+    candidate; the table (carrying ``shadows``)."""
     errors, tables = {}, {}
     for s in scales:
         deformation = scale_kernels(DeformationConfig(), s)
-        tables[float(s)] = fit_table(presses, ball, bins, deformation)
+        tables[float(s)] = replace(fit_table(presses, ball, bins, deformation), shadows=shadows)
         score = score_presses(presses, tables[float(s)], ball, deformation)
         errors[float(s)] = round(score["contact"] + score["ring"], 3)
     best = min(errors, key=errors.get)
     return best, errors, tables[best]
 
 
-def with_background(table: CalibrationTable, background: np.ndarray) -> CalibrationTable:
-    """``table`` rendering on ``background`` (a Taxim table has none of its own: it gets the
-    same no-contact frame as ours, so that only the lookups differ)."""
-    return CalibrationTable(table.bins, table.coeffs, table.rows, table.cols, background,
-                            table.sensor, table.meta)
+def with_background(table: CalibrationTable, like: CalibrationTable) -> CalibrationTable:
+    """``table`` rendering on the background and with the shadows of ``like`` (a Taxim table
+    has neither of its own: it gets ours, so that only the lookups differ)."""
+    return replace(table, background=like.background, shadows=like.shadows)
 
 
 def compare_tables(heldout: PressSet, tables: dict[str, CalibrationTable], ball: Ball,
@@ -173,16 +174,19 @@ def measure_ball_radius(train: PressSet, nominal: Ball, bins: int = 125,
 
 def calibrate_press_set(presses: PressSet, ball: Ball, *, holdout: float = 0.2, seed: int = 0,
                         bins: int = 125, taxim: CalibrationTable | None = None,
-                        measure_radius: bool = False) -> tuple[CalibrationTable, dict]:
+                        measure_radius: bool = False, shadows: ShadowTable | None = None
+                        ) -> tuple[CalibrationTable, dict]:
     """Fit a table (and the deformation's kernel scale) on the training presses and score it,
     and ``taxim`` if given, on the held-out ones.
 
     The held-out presses are a seeded ``holdout`` fraction (``split_presses``), chosen before
     anything is fitted. With ``measure_radius`` the ball radius is measured from the training
-    presses first (``measure_ball_radius``, around ``ball.radius``). Returns the table (its
-    meta records the split, the radius, the kernel scale and the held-out errors) and the
+    presses first (``measure_ball_radius``, around ``ball.radius``). A measured ``shadows``
+    table is kept with the table when it lowers the training presses' error. Returns the table
+    (its meta records the split, the radius, the kernel scale and the held-out errors) and the
     report: ``train``/``heldout`` names, ``ball_radius``, ``kernel_scale`` with the training
-    error of each candidate, and ``ours`` / ``taxim`` scores.
+    error of each candidate, ``shadows`` and ``ours`` / ``taxim`` scores (the same shadows for
+    both; ``ours_no_shadows`` beside them when shadows were offered).
     """
     train_idx, held_idx = split_presses(len(presses), holdout, seed)
     train, heldout = presses.subset(train_idx), presses.subset(held_idx)
@@ -194,19 +198,28 @@ def calibrate_press_set(presses: PressSet, ball: Ball, *, holdout: float = 0.2, 
         report["ball_radius_cv_error"] = errors
     report["ball_radius"] = ball.radius
     scale, errors, table = fit_kernel_scale(train, ball, bins)
+    if shadows is not None:  # kept when the best shadowed fit beats the best plain one
+        s_scale, s_errors, s_table = fit_kernel_scale(train, ball, bins, shadows=shadows)
+        keep = min(s_errors.values()) < min(errors.values())
+        report["shadows"] = {"kept": keep, "train_error": {
+            "without": min(errors.values()), "with": min(s_errors.values())}}
+        if keep:
+            scale, errors, table = s_scale, s_errors, s_table
     report.update({"kernel_scale": scale, "kernel_scale_train_error": errors})
     meta = {**table.meta, "source": f"real ball presses: {presses.source}",
             KERNEL_SCALE_KEY: scale, "n_heldout": len(heldout), "holdout_seed": seed}
     deformation = calibrated_deformation(DeformationConfig(), meta)
+    if shadows is not None:
+        meta["shadows"] = "taxim shadow table" if table.shadows is not None else "none"
     if len(heldout):
         tables = {"ours": table}
+        if shadows is not None:
+            tables["ours_no_shadows"] = replace(table, shadows=None)
         if taxim is not None:
-            tables["taxim"] = with_background(taxim, table.background)
+            tables["taxim"] = with_background(taxim, table)
         report.update(compare_tables(heldout, tables, ball, deformation))
         meta.update({f"heldout_{k}": report["ours"][k] for k in REGIONS})
-    table = CalibrationTable(table.bins, table.coeffs, table.rows, table.cols,
-                             table.background, table.sensor, meta)
-    return table, report
+    return replace(table, meta=meta), report
 
 
 def format_report(report: dict) -> str:

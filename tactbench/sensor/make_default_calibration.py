@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,9 @@ from tactbench.sensor.presets import SENSORS, get_sensor
 
 COMMAND = "python -m tactbench.sensor.make_default_calibration"
 # Presets whose shipped table comes from real presses: preset -> (Taxim set, nominal ball radius).
+# Taxim's shadow table is not attached: on the held-out R1.5 presses it lowered the contact error
+# (3.09 -> 3.01) but raised the ring's (4.50 -> 4.55), which it is meant to lower
+# (docs/real-sensors.md).
 # gelsight-mini stays synthetic: Taxim's 24 Mini presses sit near the image centre at 640x480,
 # not the preset's 320x240 over 20 x 15 mm (docs/real-sensors.md).
 REAL_SETS = {"gelsight-r1.5": ("gelsight", 2e-3)}
@@ -53,8 +57,7 @@ def make_real_table(sensor_name: str, seed: int) -> CalibrationTable:
                       f"({len(presses)} real presses)", "licence": TAXIM_LICENCE,
             "generated_by": f"{COMMAND} --sensor {sensor_name} --seed {seed}",
             **{f"taxim_heldout_{k}": report["taxim"][k] for k in ("contact", "ring", "image")}}
-    return CalibrationTable(table.bins, table.coeffs, table.rows, table.cols,
-                            np.rint(table.background), table.sensor, meta)
+    return replace(table, background=np.rint(table.background), meta=meta)
 
 
 def make_table(sensor_name: str, n_images: int, seed: int, bins: int) -> CalibrationTable:
@@ -158,7 +161,7 @@ def write_readme(folder: Path) -> Path:
         "real presses of the taxim wheel (installed with `pip install 'tactbench[real]'`, never",
         "copied here): a seeded fifth of the presses is held out, the ball radius and the gel",
         "deformation's kernel scale are chosen on the rest, and the held-out presses are",
-        "re-simulated with this table and with Taxim's own `polycalib.npz` (same gels, same",
+        "re-simulated with this table and with Taxim's own `polycalib.npz` (same gels and",
         "background). Mean absolute error in grey levels inside the contact / in the ring out",
         "to twice its radius / over the image (docs/real-sensors.md).",
         "",

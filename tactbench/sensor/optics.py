@@ -30,10 +30,14 @@ from tactbench.sensor.calibration import CalibrationTable
 from tactbench.sensor.deformation import nonzero_box
 from tactbench.sensor.lookup import add_lookup_change, bin_tables
 from tactbench.sensor.presets import SensorSpec
+from tactbench.sensor.shadow_table import shadowed_image
 
 # Mid-point quantiles of the standard normal for 16-bit uniform integers (read-only constant).
 _NORMAL_QUANTILES = ndtri((np.arange(65536) + 0.5) / 65536).astype(np.float32)
 _NORMAL_QUANTILES.setflags(write=False)
+# Without a contact mask, measured shadows start where the gel is this fraction of its deepest
+# (the deformation's firm-contact threshold, ``DeformationConfig.contact_scale``).
+CONTACT_FRACTION = 0.4
 
 @dataclass(frozen=True)
 class OpticsConfig:
@@ -161,15 +165,19 @@ def _shadow_gain(h_px: np.ndarray, config: OpticsConfig) -> np.ndarray:
 
 
 def render_tactile(gel_height: np.ndarray, calib: CalibrationTable, sensor: SensorSpec,
-                   config: OpticsConfig, rng: np.random.Generator | None) -> np.ndarray:
+                   config: OpticsConfig, rng: np.random.Generator | None,
+                   contact: np.ndarray | None = None) -> np.ndarray:
     """Tactile image of a deformed gel.
 
     Args:
         gel_height: (H, W) float32 gel indentation in metres (>= 0), H, W = sensor rows, cols.
-        calib: table at the sensor's size (``load_calibration(..., sensor)``).
+        calib: table at the sensor's size (``load_calibration(..., sensor)``); a table with
+            measured shadows (``calib.shadows``) casts them from the contact's boundary.
         sensor: the sensor (for the pixel size that turns metres into pixel units).
         config: noise and shadow settings.
         rng: source of the camera noise; ``None`` adds no noise (deterministic image).
+        contact: (H, W) bool firm-contact pixels for measured shadows (the deformation's
+            contact region); None: the gel deeper than ``CONTACT_FRACTION`` of its maximum.
 
     Returns:
         (H, W, 3) uint8 RGB image.
@@ -187,7 +195,11 @@ def render_tactile(gel_height: np.ndarray, calib: CalibrationTable, sensor: Sens
         )
     h_px = np.multiply(gel_height, np.float32(1.0 / sensor.pixel_size), dtype=np.float32)
     noisy = rng is not None and config.noise_std > 0
-    if noisy and not config.shadows:  # noise first: saves a pass over the image
+    if calib.shadows is not None:
+        image = _measured_shadows(h_px, calib, sensor, config, contact)
+        if noisy:
+            image += gaussian_noise(rng, image.shape, config.noise_std)
+    elif noisy and not config.shadows:  # noise first: saves a pass over the image
         image = gaussian_noise(rng, calib.background.shape, config.noise_std)
         image += calib.background
         _add_change(image, h_px, calib, config.flat_slope, config.ramp_first_bin)
@@ -200,6 +212,17 @@ def render_tactile(gel_height: np.ndarray, calib: CalibrationTable, sensor: Sens
             image += gaussian_noise(rng, image.shape, config.noise_std)
     np.maximum(image, 0.0, out=image)
     return cv2.convertScaleAbs(image)  # rounds and saturates at 255
+
+
+def _measured_shadows(h_px: np.ndarray, calib: CalibrationTable, sensor: SensorSpec,
+                      config: OpticsConfig, contact: np.ndarray | None) -> np.ndarray:
+    """(H, W, 3) float32 noise-free image with the table's measured shadows."""
+    change = np.zeros(calib.background.shape, np.float32)
+    _add_change(change, h_px, calib, config.flat_slope, config.ramp_first_bin)
+    if contact is None:
+        contact = h_px > CONTACT_FRACTION * float(h_px.max()) if h_px.max() > 0 else h_px > 0
+    return shadowed_image(change, calib.background, h_px, contact, calib.shadows,
+                          sensor.pixel_size)
 
 
 def no_contact_frame(calib: CalibrationTable, sensor: SensorSpec, config: OpticsConfig,

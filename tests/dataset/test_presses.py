@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from tactbench.cli import main
-from tactbench.dataset import open_dataset
-from tactbench.dataset.presses import press_objects, synthetic_press_set, write_press_dataset
+from tactbench.dataset import open_dataset, press_objects
+from tactbench.dataset.presses import synthetic_press_set, write_press_dataset
 from tactbench.sensor.calibrate import random_presses
 from tactbench.sensor.calibration import load_calibration
 from tactbench.sensor.fit_report import Ball

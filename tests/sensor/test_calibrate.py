@@ -135,3 +135,11 @@ def test_make_default_calibration_writes_table_and_readme(tmp_path):
     readme = (tmp_path / "README.md").read_text()
     assert "digit.npz" in readme and "vignetting" in readme
     assert (tmp_path / "digit.npz").stat().st_size < 2e6
+
+
+def test_random_presses_of_a_small_ball_stop_at_its_equator():
+    presses = random_presses(SENSOR, 50, np.random.default_rng(0), radius_m=1.2e-3)
+    assert max(d for *_, d in presses) <= 1.2e-3
+    same = random_presses(SENSOR, 5, np.random.default_rng(0))
+    again = random_presses(SENSOR, 5, np.random.default_rng(0), depth_range=(0.5e-3, 2e-3))
+    assert same == again  # a 2 mm ball keeps the 0.5-2 mm range exactly

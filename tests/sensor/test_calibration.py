@@ -127,8 +127,10 @@ def test_shipped_defaults_load(sensor_name):
     assert (table.rows, table.cols) == (sensor.rows, sensor.cols)
     if sensor_name == "gelsight-r1.5":  # fitted to Taxim's real presses (held-out errors)
         assert table.meta["source"] == "real" and table.meta["n_heldout"] == 10
+        # measured: contact 3.09 vs 3.14, ring 4.50 vs 5.15 grey levels
         assert table.meta["heldout_contact"] <= table.meta["taxim_heldout_contact"]
         assert table.meta["heldout_ring"] <= table.meta["taxim_heldout_ring"]
+        assert table.shadows is None
     else:
         assert table.meta["source"] == "synthetic"
         assert 0 < table.meta["heldout_mae"] < 1.5

@@ -20,6 +20,7 @@ from tactbench.sensor.fit_report import (
     with_background,
 )
 from tactbench.sensor.presets import get_sensor
+from tactbench.sensor.shadow_table import ShadowTable
 from tactbench.sensor.taxim_data import taxim_available, taxim_set
 
 SENSOR = get_sensor("gelsight-mini")
@@ -66,8 +67,13 @@ def test_heldout_presses_of_the_simulator(presses):
     wrong = load_calibration("default", get_sensor("digit"))  # another sensor's lookup
     wrong = CalibrationTable(wrong.bins, wrong.coeffs[::-1], 240, 320, wrong.background[:240,
                              :240].repeat(2, 1)[:, :320], "x", {})
+    dark = ShadowTable(np.full((3, 63, 9, 10), -30.0, np.float32), np.arange(63) * 0.1)
     table, report = calibrate_press_set(presses, ball, holdout=0.25, seed=0, bins=120,
-                                        taxim=wrong)
+                                        taxim=wrong, shadows=dark)
+    # the simulator's presses have no shadows: a shadow table is offered and refused
+    assert report["shadows"]["kept"] is False and table.shadows is None
+    assert report["shadows"]["train_error"]["with"] > report["shadows"]["train_error"]["without"]
+    assert report["ours_no_shadows"]["contact"] == report["ours"]["contact"]
     assert len(report["heldout"]) == 6 and not set(report["heldout"]) & set(report["train"])
     assert report["kernel_scale"] == 0.5 and table.meta[KERNEL_SCALE_KEY] == 0.5
     # measured: contact 2.13, ring 1.3 grey levels: noise-free renders of presses with 2 grey
@@ -113,4 +119,4 @@ def test_real_r15_presses_ours_at_least_as_close_as_taxims():
     assert shipped.meta["source"] == "real" and "MIT" in shipped.meta["licence"]
     deformation = scale_kernels(DeformationConfig(), report["kernel_scale"])
     assert deformation.kernel_sizes[0] < DeformationConfig().kernel_sizes[0]
-    assert with_background(taxim, shipped.background).background.shape == (480, 640, 3)
+    assert with_background(taxim, shipped).shadows is shipped.shadows
