@@ -64,12 +64,7 @@ def touch_figure(record: ObjectRecord, out: Path, n_touches: int = 6, dpi: int =
             a.axis("off")
             if r == 1 and i == k - 1:
                 fig.colorbar(im, ax=a, shrink=0.8, label="mm")
-    out = Path(out)
-    image = io.BytesIO()
-    fig.savefig(image, dpi=dpi, format=out.suffix.lstrip(".").lower() or "png")
-    plt.close(fig)
-    atomic_write(out, image.getvalue())
-    return out
+    return save_figure(fig, Path(out), dpi)
 
 
 def _depth_rows(true_depth: np.ndarray, perceived: tuple[str, np.ndarray, np.ndarray], i: int,
@@ -86,6 +81,17 @@ def _depth_rows(true_depth: np.ndarray, perceived: tuple[str, np.ndarray, np.nda
         (np.where(mask[i], offset - depth[i], np.nan) * 1e3,
          {**kw, "outlines": [(truth, "white"), (mask[i], "red")]}, f"{name}, IoU {iou:.2f}"),
     ]
+
+
+def save_figure(fig, out: Path, dpi: int) -> Path:  # noqa: ANN001 - a matplotlib Figure
+    """Write ``fig`` to ``out`` atomically in the format its suffix names, and close it."""
+    import matplotlib.pyplot as plt
+
+    image = io.BytesIO()
+    fig.savefig(image, dpi=dpi, format=out.suffix.lstrip(".").lower() or "png")
+    plt.close(fig)
+    atomic_write(out, image.getvalue())
+    return out
 
 
 def image_grid_figure(rows: list[tuple[str, list[tuple[np.ndarray, str]]]], out: Path,
@@ -112,9 +118,4 @@ def image_grid_figure(rows: list[tuple[str, list[tuple[np.ndarray, str]]]], out:
             else:
                 ax.imshow(img)
             ax.set_title(f"{label}: {title}" if j == 0 else title, fontsize=8)
-    out = Path(out)
-    image = io.BytesIO()
-    fig.savefig(image, dpi=dpi, format=out.suffix.lstrip(".").lower() or "png")
-    plt.close(fig)
-    atomic_write(out, image.getvalue())
-    return out
+    return save_figure(fig, Path(out), dpi)

@@ -158,18 +158,33 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
             f"calibration file {path} does not exist; give an existing .npz or 'default'"
         )
     try:
-        with np.load(path, allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
+        data = np.load(path, allow_pickle=False)
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
         raise TactbenchError(
             f"calibration file {path} is not a readable npz ({type(err).__name__}); "
             "give a table written by tactbench calibrate or a Taxim polycalib.npz"
         ) from None
+    if not isinstance(data, np.lib.npyio.NpzFile):  # a bare .npy array
+        raise TactbenchError(
+            f"calibration file {path} holds one bare array, not a table; give a .npz written "
+            "by tactbench calibrate or a Taxim polycalib.npz"
+        )
+    try:
+        with data:
+            return {k: data[k] for k in data.files}
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as err:
+        raise TactbenchError(
+            f"calibration file {path} is damaged ({type(err).__name__}); regenerate it"
+        ) from None
 
 
 def _from_taxim(data: dict[str, np.ndarray], path: Path, shape: tuple[int, int],
                 sensor: SensorSpec) -> CalibrationTable:
-    bins = int(data["bins"])
+    try:
+        bins = int(data["bins"])
+    except (TypeError, ValueError):
+        raise TactbenchError(f"Taxim table {path} has bins {str(data['bins'])!r}, not a whole "
+                             "number; give an unmodified polycalib.npz") from None
     grads = []
     for key in ("grad_b", "grad_g", "grad_r"):  # Taxim's "r" is blue (OpenCV BGR): reverse
         g = np.asarray(data[key], dtype=np.float64)

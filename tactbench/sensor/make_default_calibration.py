@@ -87,6 +87,43 @@ def _model_rows() -> list[str]:
     return rows
 
 
+def _table_row(path: Path, t: CalibrationTable, real: bool) -> str:
+    """The README row of one table (the real-press or the synthetic layout)."""
+    m = t.meta
+    if real:
+        return (f"| `{path.name}` | {t.rows} x {t.cols} | {t.bins} | {m.get('origin')} | "
+                f"{m.get('licence')} | {m.get('n_images')} / {m.get('n_heldout')} | "
+                f"{m.get('ball_radius_m', 0) * 1e3:.3g} | {m.get('deformation_kernel_scale')} | "
+                f"{m.get('heldout_contact')} / {m.get('heldout_ring')} / "
+                f"{m.get('heldout_image')} | {m.get('taxim_heldout_contact')} / "
+                f"{m.get('taxim_heldout_ring')} / {m.get('taxim_heldout_image')} |")
+    return (f"| `{path.name}` | {t.rows} x {t.cols} | {t.bins} | {m.get('n_images')} | "
+            f"{m.get('n_samples')} | {m.get('fit_rmse')} | {m.get('heldout_mae')} "
+            f"({m.get('heldout_mae_max')}) | {m.get('heldout_mae_zero_table')} | "
+            f"{m.get('circle_centre_err_px_max')} / {m.get('circle_radius_err_px_mean')} | "
+            f"{path.stat().st_size / 1e6:.2f} MB |")
+
+
+def _real_section(rows: list[str]) -> list[str]:
+    """README lines of the tables fitted to real presses."""
+    return [
+        "## Tables fitted to real presses",
+        "",
+        "Fitted by `tactbench calibrate --presses dataPack.npz --ball-radius auto:2mm` on the",
+        "real presses of the taxim wheel (installed with `pip install 'tactbench[real]'`, never",
+        "copied here): a seeded fifth of the presses is held out, the ball radius and the gel",
+        "deformation's kernel scale are chosen on the rest, and the held-out presses are",
+        "re-simulated with this table and with Taxim's own `polycalib.npz` (same gels and",
+        "background). Mean absolute error in grey levels inside the contact / in the ring out",
+        "to twice its radius / over the image (docs/real-sensors.md).",
+        "",
+        "| file | image (rows x cols) | bins | origin | licence | presses fitted / held out "
+        "| ball radius (mm) | kernel scale | held-out MAE | Taxim's table |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+    ]
+
+
 def write_readme(folder: Path) -> Path:
     """Rewrite ``folder/README.md`` from the tables found there."""
     lines = [
@@ -134,41 +171,13 @@ def write_readme(folder: Path) -> Path:
     real_rows = []
     for name in SENSORS:
         path = folder / f"{name}.npz"
-        if not path.is_file():
-            continue
-        t = load_calibration(path, get_sensor(name))
-        m = t.meta
-        if m.get("source") == "real":
-            real_rows.append(
-                f"| `{path.name}` | {t.rows} x {t.cols} | {t.bins} | {m.get('origin')} | "
-                f"{m.get('licence')} | {m.get('n_images')} / {m.get('n_heldout')} | "
-                f"{m.get('ball_radius_m', 0) * 1e3:.3g} | {m.get('deformation_kernel_scale')} | "
-                f"{m.get('heldout_contact')} / {m.get('heldout_ring')} / "
-                f"{m.get('heldout_image')} | {m.get('taxim_heldout_contact')} / "
-                f"{m.get('taxim_heldout_ring')} / {m.get('taxim_heldout_image')} |")
-            continue
-        lines.append(
-            f"| `{path.name}` | {t.rows} x {t.cols} | {t.bins} | {m.get('n_images')} | "
-            f"{m.get('n_samples')} | {m.get('fit_rmse')} | {m.get('heldout_mae')} "
-            f"({m.get('heldout_mae_max')}) | {m.get('heldout_mae_zero_table')} | "
-            f"{m.get('circle_centre_err_px_max')} / {m.get('circle_radius_err_px_mean')} | "
-            f"{path.stat().st_size / 1e6:.2f} MB |")
+        if path.is_file():
+            t = load_calibration(path, get_sensor(name))
+            real = t.meta.get("source") == "real"
+            (real_rows if real else lines).append(_table_row(path, t, real))
     lines += [
         "",
-        "## Tables fitted to real presses",
-        "",
-        "Fitted by `tactbench calibrate --presses dataPack.npz --ball-radius auto:2mm` on the",
-        "real presses of the taxim wheel (installed with `pip install 'tactbench[real]'`, never",
-        "copied here): a seeded fifth of the presses is held out, the ball radius and the gel",
-        "deformation's kernel scale are chosen on the rest, and the held-out presses are",
-        "re-simulated with this table and with Taxim's own `polycalib.npz` (same gels and",
-        "background). Mean absolute error in grey levels inside the contact / in the ring out",
-        "to twice its radius / over the image (docs/real-sensors.md).",
-        "",
-        "| file | image (rows x cols) | bins | origin | licence | presses fitted / held out "
-        "| ball radius (mm) | kernel scale | held-out MAE | Taxim's table |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-        *real_rows,
+        *_real_section(real_rows),
         "",
         "Errors are in grey levels (0-255). The fit RMSE includes the 1-level camera noise and",
         "uint8 rounding of the training frames; the held-out MAE compares two uint8 images, so",

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from tactbench.errors import TactbenchError
-from tactbench.sensor.calibrate import find_contact_circle
+from tactbench.sensor.circles import find_contact_circle
 from tactbench.sensor.presets import SensorSpec
 
 DATAPACK_KEYS = {"f0", "imgs", "touch_center", "touch_radius"}
@@ -100,11 +100,10 @@ def _find_circles(images: np.ndarray, background: np.ndarray, names: Sequence[st
     return np.asarray(circles, dtype=np.float64)
 
 
-def read_image_presses(image_paths: Sequence[str | Path], background_path: str | Path,
-                       sensor: SensorSpec, ball_radius_m: float) -> PressSet:
-    """Press image files and the no-contact frame; circles found automatically."""
-    if not image_paths:
-        raise TactbenchError("no press images given; give at least 10 ball presses")
+def _read_frames(image_paths: Sequence[str | Path], background_path: str | Path,
+                 sensor: SensorSpec) -> tuple[np.ndarray, np.ndarray]:
+    """(K, H, W, 3) press images and the (H, W, 3) background, each checked against the
+    sensor's size (the background first)."""
     background = read_rgb(Path(background_path))
     _check_size(f"background {background_path}", background.shape, sensor)
     images = []
@@ -112,8 +111,16 @@ def read_image_presses(image_paths: Sequence[str | Path], background_path: str |
         img = read_rgb(Path(p))
         _check_size(f"image {p}", img.shape, sensor)
         images.append(img)
+    return np.stack(images), background
+
+
+def read_image_presses(image_paths: Sequence[str | Path], background_path: str | Path,
+                       sensor: SensorSpec, ball_radius_m: float) -> PressSet:
+    """Press image files and the no-contact frame; circles found automatically."""
+    if not image_paths:
+        raise TactbenchError("no press images given; give at least 10 ball presses")
+    images, background = _read_frames(image_paths, background_path, sensor)
     names = tuple(Path(p).name for p in image_paths)
-    images = np.stack(images)
     circles = _find_circles(images, background, names)
     return PressSet(images, background, _circles_checked(
         circles, names, ball_radius_m / sensor.pixel_size, sensor), names,
@@ -140,16 +147,10 @@ def read_csv_presses(path: str | Path, background_path: str | Path | None, senso
     except (TypeError, ValueError):
         raise TactbenchError(f"press list {path}: cx, cy and r_px must be numbers (pixels)"
                              ) from None
-    images_paths = [path.parent / r["image"] for r in rows]
-    background = read_rgb(Path(background_path))
-    _check_size(f"background {background_path}", background.shape, sensor)
-    images = []
-    for p in images_paths:
-        img = read_rgb(p)
-        _check_size(f"image {p}", img.shape, sensor)
-        images.append(img)
+    images, background = _read_frames([path.parent / r["image"] for r in rows],
+                                      background_path, sensor)
     names = tuple(Path(r["image"]).name for r in rows)
-    return PressSet(np.stack(images), background, _circles_checked(
+    return PressSet(images, background, _circles_checked(
         circles, names, ball_radius_m / sensor.pixel_size, sensor), names, f"{path.name}")
 
 

@@ -60,7 +60,7 @@ def test_found_circles_give_the_true_masks(tmp_path):
     background = render_physical(np.zeros((240, 320)), SENSOR, model, rng)
     images = np.stack([render_physical(ball_press_height(SENSOR, (cx, cy), 2e-3, d), SENSOR,
                                        model, rng) for cx, cy, d in truth])
-    from tactbench.sensor.calibrate import find_contact_circle
+    from tactbench.sensor.circles import find_contact_circle
 
     circles = np.array([find_contact_circle(i, background) for i in images])
     presses = PressSet(images, background, circles, tuple(f"p{k}" for k in range(6)), "test")

@@ -5,12 +5,12 @@ import pytest
 
 from tactbench.errors import TactbenchError
 from tactbench.sensor.calibrate import (
-    find_contact_circle,
     fit_calibration,
     random_presses,
     synthetic_calibration,
 )
 from tactbench.sensor.calibration import CalibrationTable, load_calibration
+from tactbench.sensor.circles import find_contact_circle
 from tactbench.sensor.deformation import DeformationConfig, deform_gel
 from tactbench.sensor.make_default_calibration import main as make_default_main
 from tactbench.sensor.optics import OpticsConfig, render_tactile

@@ -167,6 +167,11 @@ def test_bad_calibration_files(tmp_path):
     data["background"] = data["background"][:10]
     np.savez(tmp_path / "own_shape.npz", **data)
     assert "background has shape" in _one_line_error(tmp_path / "own_shape.npz", sensor)
+    np.save(tmp_path / "array.npy", np.zeros((4, 4)))  # a bare array (was a traceback)
+    assert "one bare array" in _one_line_error(tmp_path / "array.npy", sensor)
+    np.savez(tmp_path / "bins.npz", bins=np.str_("many"), grad_r=np.zeros((2, 2, 6)),
+             grad_g=np.zeros((2, 2, 6)), grad_b=np.zeros((2, 2, 6)))
+    assert "bins 'many'" in _one_line_error(tmp_path / "bins.npz", sensor)  # was a traceback
 
 
 def test_missing_default_names_the_fix(tmp_path, monkeypatch):
