@@ -32,7 +32,8 @@ from reconstruct.perception.train_mlp import train_mlp_poisson
 from tactbench.dataset import open_dataset, press_objects
 from tactbench.dataset.presses import write_press_dataset
 from tactbench.sensor.calibration import load_calibration
-from tactbench.sensor.fit_report import Ball, calibrate_press_set, format_report
+from tactbench.sensor.deformation import DeformationConfig, calibrated_deformation
+from tactbench.sensor.fit_report import Ball, calibrate_press_set, format_report, press_gels
 from tactbench.sensor.presets import SensorSpec, get_sensor
 from tactbench.sensor.press_sets import read_datapack
 from tactbench.sensor.taxim_data import taxim_set
@@ -69,13 +70,19 @@ def run_set(name: str, unet: str | None, work: Path) -> dict:
                                         measure_radius=True)
     ball = Ball(report["ball_radius"], sensor)
     a = np.median(presses.circles[:, 2])
+    equator = int((presses.circles[:, 2] * sensor.pixel_size >= ball.radius).sum())
+    per_pixel = ball.depth_per_pixel(a)
     print(f"\n## {name}: {len(presses)} presses, ball radius {ball.radius * 1e3:.3g} mm "
           f"(cross-validated error by radius: {report['ball_radius_cv_error']}), kernel scale "
           f"{report['kernel_scale']}; median contact radius {a:.0f} px, where one pixel of "
-          f"radius moves the depth by {ball.depth_per_pixel(a) * 1e3:.3f} mm\n")
+          "radius moves the depth by "
+          + (f"{per_pixel * 1e3:.3f} mm" if np.isfinite(per_pixel) else "an unbounded amount")
+          + f"; {equator} presses at or past the ball's equator\n")
     print(format_report(report))
     data = work / f"{name}-presses.h5"
-    write_press_dataset(data, presses, ball, report["holdout"], report["seed"])
+    deformation = calibrated_deformation(DeformationConfig(), table.meta)
+    write_press_dataset(data, presses, ball, report["holdout"], report["seed"],
+                        press_gels(presses, ball, deformation))
     weights = work / f"{name}-mlp.pt"
     train_mlp_poisson([data], weights)
     names = [f"mlp-poisson:{weights}"] + ([f"unet:{unet}"] if unet else [])

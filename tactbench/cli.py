@@ -54,6 +54,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     specs = resolve_shapes(args.shapes, args.per_category, args.first_seed, args.up_axis)
     out = Path(args.out)
     writable_folder(out.parent, "--out")
+    _note_other_objects(out, [s.object_id for s in specs])
     results = generate(specs, config, out, jobs=args.jobs, show_progress=not args.quiet,
                        executor=args.executor, address=args.address)
     failed = [r for r in results if "error" in r]
@@ -62,9 +63,30 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             print(f"warning: {r['object_id']}: {w}", file=sys.stderr)
     for r in failed:
         print(f"error: {r['error']}", file=sys.stderr)
+    if not out.exists():
+        print(f"error: no object could be simulated; nothing was written to {out}",
+              file=sys.stderr)
+        return 1
     done = len(specs) - len(failed)
     print(f"wrote {out}: {done} of {len(specs)} objects ({len(results)} simulated now)")
     return 1 if failed else 0
+
+
+def _note_other_objects(out: Path, ids: list[str]) -> None:
+    """Say so when ``out`` already holds objects this run does not make (they are kept)."""
+    if not out.is_file():
+        return
+    from tactbench.dataset import open_dataset
+
+    try:
+        with open_dataset(out) as ds:
+            others = sorted(set(ds.object_ids) - set(ids))
+    except TactbenchError:
+        return  # the writer names what is wrong with the file
+    if others:
+        print(f"note: {out} already holds {len(others)} other object(s) ({', '.join(others[:3])}"
+              f"{', ...' if len(others) > 3 else ''}); the new ones are added beside them "
+              "(use a new --out for a separate set)", file=sys.stderr)
 
 
 def _cmd_info(args: argparse.Namespace) -> int:

@@ -6,6 +6,7 @@ stays a plain function of the previous stage's output.
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -208,4 +209,7 @@ def generate(
 
         run_tasks(_simulate_task, [(s, config, calibration) for s in todo], run, on_result)
         bar.close()
+        if not writer.done_ids():  # every object failed: leave no empty file behind
+            writer.release()
+            shutil.rmtree(writer.partial_dir, ignore_errors=True)
     return results

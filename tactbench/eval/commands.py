@@ -111,6 +111,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.points < 1 or not args.tau > 0:
         raise TactbenchError("--points must be >= 1 and --tau > 0")
     methods = list(dict.fromkeys(_names(args.method)))
+    if args.method is not None and not methods:
+        raise TactbenchError(f"--method {args.method!r} names no method; give e.g. hull,poisson "
+                             "or all (`tactbench methods` lists them)")
     if not methods or methods == ["all"]:
         methods, skipped = registry.split_ready(list(registry.installed()), args.profile)
         for line in skipped:
@@ -132,8 +135,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
                                        str(out), metric, args.perception, _names(args.objects),
                                        overrides, args.stage_meshes)
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
-    for t in info["short_touches"]:
-        log(f"note: some objects have fewer than {t} touches stored; they use all they have")
+    for t in info["short_touches"]:  # shown even with --quiet: it changes what the run means
+        print(f"note: some objects have fewer than {t} touches stored; they use all they have",
+              file=sys.stderr)
     log(f"eval: {len(all_jobs)} jobs, {len(all_jobs) - len(todo)} already done, "
         f"{len(todo)} to run with --jobs {args.jobs}"
         + (f" on Ray ({args.address or 'local'})" if args.executor == "ray" else ""))

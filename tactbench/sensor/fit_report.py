@@ -55,9 +55,12 @@ class Ball:
         return float(self.radius - np.sqrt(self.radius**2 - a * a))
 
     def depth_per_pixel(self, a_px: float) -> float:
-        """How far (m) one pixel of error in the contact radius moves the depth."""
+        """How far (m) one pixel of error in the contact radius moves the depth; inf at and
+        past the ball's equator (a >= R), where the radius does not fix the depth."""
         a = a_px * self.sensor.pixel_size
-        return float(a / np.sqrt(max(self.radius**2 - a * a, 1e-18)) * self.sensor.pixel_size)
+        if a >= self.radius:
+            return float("inf")
+        return float(a / np.sqrt(self.radius**2 - a * a) * self.sensor.pixel_size)
 
     def height(self, circle: Sequence[float]) -> tuple[np.ndarray, float]:
         """The ball cap's indentation (H, W) float32 m and the press depth of ``circle``."""

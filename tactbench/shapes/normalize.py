@@ -51,6 +51,9 @@ def normalize_mesh(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, np.ndarray, 
     return out, centre, diag
 
 
+MAX_EXTENT = 1e9  # mesh units across; trimesh merges vertices on a 1e-8 grid in int64
+
+
 def validate_mesh(mesh: trimesh.Trimesh, source: str) -> list[str]:
     """Repair light problems of ``mesh`` in place and check that it is usable.
 
@@ -69,6 +72,12 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str) -> list[str]:
         raise TactbenchError(
             f"{name} has non-finite (NaN or inf) vertex coordinates; fix the export or pick "
             "another file"
+        )
+    extent = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    if extent > MAX_EXTENT:  # vertex merging would overflow and call it degenerate
+        raise TactbenchError(
+            f"{name} is {extent:.3g} units across, beyond any length unit; rescale it (meshes "
+            "in m, mm or um are all fine: each is normalised to a diagonal of 1)"
         )
     if not mesh.area > 0.0:
         raise TactbenchError(

@@ -137,6 +137,18 @@ def resolve_shapes(arg: str, per_category: int | None = None,
     )
 
 
+def _refuse_point_cloud(path: Path) -> None:
+    """A file of vertices without faces loads as an empty mesh: name what it really holds."""
+    try:
+        raw = trimesh.load(path, process=False)
+    except Exception:  # noqa: BLE001 - the forced load above already read it; keep its verdict
+        return
+    n = len(getattr(raw, "vertices", []))
+    if n and not len(getattr(raw, "faces", [])):
+        raise TactbenchError(f"mesh file {path} has {n} vertices but no faces (a point cloud); "
+                             "export the object as a triangle mesh")
+
+
 def load_object_mesh(spec: ObjectSpec) -> tuple[trimesh.Trimesh, list[str]]:
     """The object's mesh in the normalised frame (bbox centre 0, bbox diagonal 1) and warnings.
 
@@ -158,6 +170,8 @@ def load_object_mesh(spec: ObjectSpec) -> tuple[trimesh.Trimesh, list[str]]:
             f"cannot read mesh file {path}: {short_reason(exc)}; check that it is a valid "
             f"{path.suffix or 'mesh'} file or convert it to .obj/.ply/.stl"
         ) from None
+    if isinstance(loaded, trimesh.Trimesh) and len(loaded.vertices) == 0:
+        _refuse_point_cloud(path)
     if not isinstance(loaded, trimesh.Trimesh):
         raise TactbenchError(
             f"mesh file {path} holds no triangle mesh ({type(loaded).__name__}); export the "

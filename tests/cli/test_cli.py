@@ -103,3 +103,23 @@ def test_a_reader_that_stops_early_gets_no_traceback(capsys, monkeypatch, tmp_pa
     monkeypatch.setattr(cli, "_cmd_info", closed)
     assert main(["info", str(tmp_path / "any.h5")]) == 1
     assert "Traceback" not in capsys.readouterr().err
+
+
+def test_a_generate_that_makes_nothing_leaves_no_file(tmp_path, capsys):
+    import trimesh
+
+    trimesh.creation.box([1, 1, 1]).export(tmp_path / "cube.obj")
+    out = tmp_path / "tiny.h5"  # 1 mm across: no touch has enough contact (was an empty .h5)
+    assert main(["generate", "--shapes", str(tmp_path / "cube.obj"), "--scale", "0.001",
+                 "--touches", "2", "--quiet", "--out", str(out)]) == 1
+    assert "nothing was written" in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.glob("tiny.h5*"))
+
+
+def test_generate_says_when_it_adds_to_other_objects(tmp_path, capsys):
+    out = tmp_path / "mixed.h5"
+    base = ["generate", "--per-category", "1", "--touches", "2", "--quiet", "--out", str(out)]
+    assert main([*base, "--shapes", "bottle"]) == 0
+    assert "other object" not in capsys.readouterr().err
+    assert main([*base, "--shapes", "bowl"]) == 0  # was appended quietly
+    assert "already holds 1 other object(s) (bottle-0000)" in capsys.readouterr().err

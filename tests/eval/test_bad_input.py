@@ -77,6 +77,21 @@ def test_bad_settings_stop_before_any_job(tiny_dataset, tmp_path, capsys, settin
     assert not list((tmp_path / "res").rglob("*.json"))
 
 
+def test_an_empty_method_list_is_refused(tiny_dataset, tmp_path, capsys):
+    argv = eval_argv(tiny_dataset, tmp_path / "res")
+    argv[argv.index("--method") + 1] = " , "  # was: every installed method
+    one_line_error(capsys, argv, "names no method")
+    assert not (tmp_path / "res").exists()
+
+
+def test_too_few_stored_touches_are_said_even_when_quiet(tiny_dataset, tmp_path, capsys):
+    argv = eval_argv(tiny_dataset, tmp_path / "res")
+    argv[argv.index("--touches") + 1] = "50"
+    argv[argv.index("--method") + 1] = "hull"
+    assert main(argv) == 0
+    assert "fewer than 50 touches stored" in capsys.readouterr().err
+
+
 def test_stage1_steps_of_the_wrong_type(tiny_dataset, tmp_path, capsys):
     argv = ["eval", "--data", str(tiny_dataset), "--method", "tactile-only", "--touches", "4",
             "--out", str(tmp_path / "res"), "--quiet", "--set", "stage1.optimiser.steps=abc"]

@@ -244,6 +244,24 @@ def test_load_empty_file(tmp_path):
         load_object_mesh(_file_spec(path))
 
 
+def test_load_vertices_without_faces(tmp_path):
+    path = tmp_path / "points.obj"  # was called "no vertices"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    with pytest.raises(TactbenchError, match="has 3 vertices but no faces"):
+        load_object_mesh(_file_spec(path))
+
+
+def test_load_a_mesh_of_absurd_size(tmp_path):
+    path = tmp_path / "huge.obj"  # was refused for "zero surface area"
+    path.write_text("v 0 0 0\nv 1e30 0 0\nv 0 1e30 0\nv 0 0 1e30\nf 1 3 2\nf 1 2 4\n"
+                    "f 1 4 3\nf 2 3 4\n")
+    with pytest.raises(TactbenchError, match=r"1.73e\+30 units across, beyond any length unit"):
+        load_object_mesh(_file_spec(path))
+    path.write_text(path.read_text().replace("1e30", "1e3"))
+    mesh, _ = load_object_mesh(_file_spec(path))  # millimetres load as before
+    assert mesh.area > 0
+
+
 def test_load_nan_vertex(tmp_path):
     path = tmp_path / "nan.obj"
     path.write_text("v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n")
