@@ -211,7 +211,8 @@ def cmd_regress(args: argparse.Namespace) -> int:
         return 0
     if args.method:
         existing, results = regress.only_methods(existing, results, _names(args.method))
-    rows = regress.compare(existing, results)
+    rows = regress.explain_missing(regress.compare(existing, results), Path(args.results),
+                                   touches)
     warn = regress.fingerprint_warning(existing, results)
     if warn:
         print(warn)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +64,22 @@ def load_results(results_dir: Path, touches: str, profile: str) -> dict[tuple[st
         if res is None or "method" not in res or res.get("profile") != profile:
             continue
         out[(result_column(res), res["object_id"])] = res
+    return out
+
+
+def explain_missing(rows: list[Comparison], results_dir: Path, touches: str
+                    ) -> list[Comparison]:
+    """``rows`` with each MISSING one naming the other touch counts its object has results
+    for (a run made with another ``--touches`` is not simply absent)."""
+    out = []
+    for r in rows:
+        if r.status == "MISSING":
+            labels = sorted({p.parent.name for p in Path(results_dir).glob(
+                f"*/t*/{r.object_id}.json")} - {f"t{touches}"})
+            if labels:
+                r = replace(r, detail=f"no result at t{touches}; results at {', '.join(labels)}"
+                                      f" only: run eval with --touches {touches}")
+        out.append(r)
     return out
 
 

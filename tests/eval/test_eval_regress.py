@@ -189,3 +189,14 @@ def test_method_restricts_the_comparison(reference: Path, tmp_path: Path, capsys
     code = main(["regress", "--reference", str(reference), "--results", str(res),
                  "--method", "hull,touchsdf"])
     assert code == 2 and "no entries for it" in capsys.readouterr().err
+
+
+def test_results_of_other_touches_are_named(reference: Path, tmp_path: Path, capsys):
+    res = write_results(tmp_path / "r", BASE)
+    for p in list(res.rglob("t20/*.json")):  # a run made with --touches 8 (was only "MISSING")
+        p.parent.with_name("t8").mkdir(exist_ok=True)
+        p.rename(p.parent.with_name("t8") / p.name)
+    assert run(reference, res) == 1
+    out = capsys.readouterr().out
+    assert out.count("MISSING") == 4
+    assert "no result at t20; results at t8 only: run eval with --touches 20" in out
