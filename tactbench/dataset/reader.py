@@ -20,6 +20,7 @@ from tactbench.dataset.schema import (
     ATTR_FORMAT,
     ATTR_SCHEMA_VERSION,
     FORMAT_NAME,
+    MESH_FIELDS,
     MESH_GROUP,
     NO_CONTACT_FIELD,
     NO_SEED,
@@ -82,6 +83,42 @@ def check_format(f: h5py.File, path: Path, fix: str, fmt: str = FORMAT_NAME) -> 
             f"v{SCHEMA_VERSION}; upgrade tactbench"
         )
     return version
+
+
+def _layout_problem(group: h5py.Group) -> str | None:
+    """What is wrong with the dtypes and shapes of an object's arrays (from the file's
+    metadata, nothing read), as records would find on reading; None when all fit."""
+    dims: dict[str, int] = {}
+    for parent, specs in ((MESH_GROUP, MESH_FIELDS), (TOUCHES_GROUP, TOUCH_FIELDS)):
+        for spec in specs:
+            data = group[parent][spec.name]
+            kind, want = data.dtype.kind, spec.file_dtype.kind
+            if (want == "u" and data.dtype != spec.file_dtype) or (want == "f" and kind != "f") \
+                    or (want in "bi" and kind not in "biu"):
+                return f"{spec.name} is {data.dtype}, expected {spec.file_dtype}"
+            if data.ndim != 1 + len(spec.tail):
+                return f"{spec.name} has shape {data.shape}, expected {1 + len(spec.tail)} axes"
+            for size, label in zip(data.shape[1:], spec.tail, strict=True):
+                if isinstance(label, int) and size != label:
+                    want = ", ".join(map(str, ("K", *spec.tail)))
+                    return f"{spec.name} has shape {data.shape}, expected ({want})"
+                if isinstance(label, str) and dims.setdefault(label, size) != size:
+                    return f"{spec.name} has {label}={size}, other arrays {label}={dims[label]}"
+    return None
+
+
+def _content_problem(group: h5py.Group) -> str | None:
+    """Touch counts that disagree, or non-finite vertices or poses; None when all fit."""
+    k = int(group.attrs["n_touches"])
+    lengths = {s.name: group[TOUCHES_GROUP][s.name].shape[0] for s in TOUCH_FIELDS}
+    short = [n for n, v in lengths.items() if v != k]
+    if short:
+        return f"n_touches says {k} but {short[0]} holds {lengths[short[0]]} touches"
+    if not np.isfinite(group[MESH_GROUP]["vertices"][()]).all():
+        return "its mesh vertices hold NaN or infinite values"
+    if not np.isfinite(group[TOUCHES_GROUP]["pose"][()]).all():
+        return "a touch pose holds NaN or infinite values"
+    return None
 
 
 def root_attrs(f: h5py.File) -> dict[str, Any]:
@@ -189,22 +226,13 @@ class Dataset:
     def check(self, object_id: str) -> None:
         """Raise TactbenchError if the object is damaged in ways a method could not notice.
 
-        Checks that every touch array holds ``n_touches`` rows and that the mesh vertices and
-        the touch poses are finite (a NaN pose or vertex would give a silently wrong score).
+        Checks the arrays' dtypes and shapes as reading them would, that every touch array
+        holds ``n_touches`` rows, and that the mesh vertices and the touch poses are finite (a
+        NaN pose or vertex would give a silently wrong score).
         """
         g = self._group(object_id)
-        problem = None
         try:
-            k = int(g.attrs["n_touches"])
-            lengths = {s.name: g[TOUCHES_GROUP][s.name].shape[0] for s in TOUCH_FIELDS}
-            short = [n for n, v in lengths.items() if v != k]
-            if short:
-                problem = (f"n_touches says {k} but {short[0]} holds {lengths[short[0]]} "
-                           "touches")
-            elif not np.isfinite(g[MESH_GROUP]["vertices"][()]).all():
-                problem = "its mesh vertices hold NaN or infinite values"
-            elif not np.isfinite(g[TOUCHES_GROUP]["pose"][()]).all():
-                problem = "a touch pose holds NaN or infinite values"
+            problem = _layout_problem(g) or _content_problem(g)
         except (KeyError, OSError, ValueError) as exc:
             problem = short_reason(exc)
         if problem:

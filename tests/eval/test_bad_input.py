@@ -54,6 +54,21 @@ def test_info_on_n_touches_larger_than_stored(copy, capsys):
     one_line_error(capsys, ["info", str(copy)], "n_touches says 50 but")
 
 
+@pytest.mark.parametrize("field,data,fragment", [
+    ("rgb", lambda a: a.astype(np.float32), "rgb is float32, expected uint8"),
+    ("depth", lambda a: a[..., :5], "depth has W=5, other arrays W="),
+    ("pose", lambda a: a[:, :3], "pose has shape"),
+])
+def test_info_checks_the_arrays_as_eval_does(copy, tmp_path, capsys, field, data, fragment):
+    with h5py.File(copy, "r+") as f:  # info called this healthy while eval called it damaged
+        group = f["objects/box_000/touches"]
+        changed = data(group[field][()])
+        del group[field]
+        group[field] = changed
+    one_line_error(capsys, ["info", str(copy)], fragment)
+    one_line_error(capsys, eval_argv(copy, tmp_path / "res"), fragment)
+
+
 @pytest.mark.parametrize("what,fragment", [("vertices", "mesh vertices hold NaN"),
                                            ("pose", "touch pose holds NaN")])
 def test_eval_on_nan_data_stops_before_any_job(copy, tmp_path, capsys, what, fragment):
