@@ -10,7 +10,7 @@ import trimesh
 
 from tactbench.eval import tables
 from tactbench.eval.metrics import METRIC_NAMES, normalisation, to_normalised
-from tactbench.eval.runner import read_result, result_column
+from tactbench.eval.result_files import read_result, result_column
 from tactbench.outputs import atomic_write
 
 if TYPE_CHECKING:  # pragma: no cover

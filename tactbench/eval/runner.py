@@ -1,13 +1,12 @@
 """``tactbench eval``: one job per (object, method, touches), resumable, optionally parallel.
 
 Jobs run as tasks of an executor (``tactbench.executor``: local processes or Ray) and return
-their result and mesh; the driver writes ``<out>/<method>/t<K>/<object_id>.ply`` (the
-reconstruction, world frame) and then ``<object_id>.json`` (the result), both atomically
-(temporary file + ``os.replace``), so an interrupted run loses at most the jobs in progress.
-A job whose JSON exists with the same key (method, profile, method config, touches, seed,
-perception, metric config, dataset fingerprint, object digest) is skipped on rerun. Jobs are
-deterministic: the seed of an object depends only on the base seed and the object id, so
-``--jobs N`` and ``--executor ray`` write the same metrics and meshes as ``--jobs 1``.
+their result and mesh; the driver alone writes them (``tactbench.eval.result_files``), so an
+interrupted run loses at most the jobs in progress. A job whose JSON exists with the same key
+(method, profile, method config, touches, seed, perception, metric config, dataset fingerprint,
+object digest) is skipped on rerun. Jobs are deterministic: the seed of an object depends only
+on the base seed and the object id, so ``--jobs N`` and ``--executor ray`` write the same
+metrics and meshes as ``--jobs 1``.
 """
 
 from __future__ import annotations
@@ -21,7 +20,6 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import metadata
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,8 +30,14 @@ from tactbench.dataset.digest import object_digest
 from tactbench.errors import TactbenchError, short_reason
 from tactbench.eval import registry
 from tactbench.eval.metrics import MetricConfig, evaluate_mesh
+from tactbench.eval.result_files import (
+    column_label,
+    read_result,
+    result_paths,
+    store_result,
+    touches_label,
+)
 from tactbench.executor import CPU_PATHS, ExecutorConfig, TaskLost, run_tasks
-from tactbench.outputs import atomic_write
 from tactbench.seeding import object_seed
 
 RESULT_SCHEMA = 1
@@ -62,25 +66,6 @@ class Job:
         return column_label(self.method, self.perception)
 
 
-def column_label(method: str, perception: str) -> str:
-    """``method`` with the oracle perception, ``method@kind`` with a learned one
-    (``method@kind-<hash>`` for a user's weights file ``kind:PATH``)."""
-    if perception == "oracle":
-        return method
-    kind, _, path = perception.partition(":")
-    return f"{method}@{kind}" + (f"-{hashlib.sha256(path.encode()).hexdigest()[:6]}"
-                                 if path else "")
-
-
-def result_column(result: dict[str, Any]) -> str:
-    """The column a stored result belongs to (results before perception: its method)."""
-    return str(result.get("column", result["method"]))
-
-
-def touches_label(touches: int | None) -> str:
-    return "all" if touches is None else str(int(touches))
-
-
 def parse_touches(text: str) -> int | None:
     """'20' -> 20, 'all' -> None; TactbenchError otherwise."""
     t = str(text).strip().lower()
@@ -89,14 +74,6 @@ def parse_touches(text: str) -> int | None:
     if t.isdigit() and int(t) > 0:
         return int(t)
     raise TactbenchError(f"touches must be a positive whole number or 'all', got {text!r}")
-
-
-def result_paths(out: str | Path, column: str, touches: int | None, object_id: str
-                 ) -> tuple[Path, Path]:
-    """(json, ply) paths of one job's result (``column``: see :func:`column_label`); the
-    mesh of an earlier stage ``s`` goes beside the ply as ``<object_id>.<s>.ply``."""
-    d = Path(out) / column / f"t{touches_label(touches)}"
-    return d / f"{object_id}.json", d / f"{object_id}.ply"
 
 
 def stage_info(mesh: Any) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -157,15 +134,6 @@ def software_versions(method_target: str | None = None) -> dict[str, str]:
     return out
 
 
-def read_result(path: Path) -> dict[str, Any] | None:
-    """A result JSON, or None when absent or unreadable (then the job simply runs again)."""
-    try:
-        value = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return value if isinstance(value, dict) else None
-
-
 def is_done(job: Job, key: dict[str, Any]) -> bool:
     """True when the job's JSON exists with this key (and its mesh, when it has one)."""
     jpath, ppath = result_paths(job.out, job.label, job.touches, job.object_id)
@@ -173,10 +141,6 @@ def is_done(job: Job, key: dict[str, Any]) -> bool:
     if res is None or res.get("key") != key:
         return False
     return res.get("mesh") is None or ppath.exists()
-
-
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if np.isfinite(x) else None
 
 
 @dataclass(frozen=True)
@@ -267,8 +231,9 @@ def _metric_values(metrics: Any) -> dict[str, float | None] | None:
     """The metric numbers of a result (None when it failed)."""
     if metrics is None or metrics.failure:
         return None
-    return {name: _finite_or_none(getattr(metrics, name))
-            for name in ("emd", "chamfer_l2", "chamfer_l1", "fscore", "precision", "recall")}
+    values = {n: float(getattr(metrics, n))
+              for n in ("emd", "chamfer_l2", "chamfer_l1", "fscore", "precision", "recall")}
+    return {n: v if np.isfinite(v) else None for n, v in values.items()}
 
 
 def _ply_bytes(mesh: Any) -> bytes | None:
@@ -316,18 +281,6 @@ def _result_dict(job: Job, data: JobInput, cfg_dict: dict[str, Any], failure: st
         "versions": software_versions(registry.installed()[job.method].value),
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-
-
-def store_result(job: Job, result: dict[str, Any], meshes: dict[str, bytes]) -> None:
-    """Write the meshes (``""``: the result's, else ``<object_id>.<stage>.ply``), then the
-    JSON (the commit marker), all atomically (the driver only)."""
-    jpath, ppath = result_paths(job.out, job.label, job.touches, job.object_id)
-    jpath.unlink(missing_ok=True)  # never pair an old JSON with a new mesh,
-    for old in [ppath, *ppath.parent.glob(f"{job.object_id}.*.ply")]:
-        old.unlink(missing_ok=True)  # nor leave an old mesh beside a new result
-    for stage, ply in meshes.items():
-        atomic_write(ppath.with_suffix(f".{stage}.ply") if stage else ppath, ply)
-    atomic_write(jpath, (json.dumps(result, indent=1, sort_keys=True) + "\n").encode())
 
 
 def lost_result(job: Job, reason: str) -> dict[str, Any]:

@@ -243,3 +243,17 @@ def test_a_perception_that_cannot_run_stops_before_any_job(tiny_dataset, tmp_pat
     argv = eval_argv(tiny_dataset, tmp_path / "res", "--perception", perception)
     one_line_error(capsys, argv, fragment)
     assert not list((tmp_path / "res").rglob("*.json"))
+
+
+def test_a_hand_edited_result_is_computed_again(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "res"
+    argv = eval_argv(tiny_dataset, out)
+    argv[argv.index("--method") + 1] = "hull"
+    assert main(argv) == 0
+    path = next(out.glob("hull/t4/*.json"))
+    result = json.loads(path.read_text())
+    true_emd = result["metrics"]["emd"]
+    result["metrics"]["emd"] = 0.0001  # was trusted on resume
+    path.write_text(json.dumps(result))
+    assert main(argv) == 0
+    assert json.loads(path.read_text())["metrics"]["emd"] == true_emd

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from tactbench.eval import tables
-from tactbench.eval.runner import Job, column_label, result_column, result_paths
+from tactbench.eval.result_files import column_label, result_column, result_paths
+from tactbench.eval.runner import Job
 
 
 def test_column_labels():

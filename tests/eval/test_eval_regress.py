@@ -9,6 +9,7 @@ import pytest
 
 from tactbench.cli import main
 from tactbench.eval.regress import compare, load_reference
+from tactbench.eval.result_files import DIGEST_KEY, content_digest
 
 BASE = {("hull", "bottle-0000"): 0.0400, ("hull", "mug-0000"): 0.0600,
         ("poisson", "bottle-0000"): 0.0800, ("poisson", "mug-0000"): 0.1000}
@@ -24,7 +25,7 @@ def write_results(root: Path, values: dict, status: dict | None = None, profile=
                "data": {"fingerprint": "abc", "digest": (digests or {}).get(oid, f"d-{oid}")}}
         p = root / method / "t20" / f"{oid}.json"
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(res))
+        p.write_text(json.dumps({**res, DIGEST_KEY: content_digest(res)}))
     return root
 
 
