@@ -21,7 +21,7 @@ from tactbench.seeding import object_seed
 from tactbench.sensor.calibration import CalibrationTable, load_calibration
 from tactbench.sensor.deformation import DeformationConfig, calibrated_deformation, deform_gel
 from tactbench.sensor.optics import OpticsConfig, no_contact_frame, render_tactile
-from tactbench.sensor.presets import SensorSpec, get_sensor
+from tactbench.sensor.presets import SENSORS, SensorSpec, get_sensor
 from tactbench.shapes import ObjectSpec, load_object_mesh
 
 
@@ -30,8 +30,9 @@ class GenerateConfig:
     """Settings of ``tactbench generate``; defaults follow the paper's simulation.
 
     Attributes:
-        sensor: sensor preset name or JSON sensor file (``tactbench.sensor.presets``); a
-            sensor file's domed gel turns ``contact.dome`` on with its height.
+        sensor: sensor preset name, JSON sensor file or SensorSpec
+            (``tactbench.sensor.presets``); ``generate`` replaces a file by its description, so
+            that workers without the file (Ray) get it. A domed gel turns ``contact.dome`` on.
         calibration: ``"default"`` (shipped asset) or a path to a calibration ``.npz``.
         scale: metres per normalised unit (0.2: objects rescaled to 20 %, bbox diagonal 0.2 m).
         seed: global seed; each object's seed is derived from it and the object id.
@@ -41,7 +42,7 @@ class GenerateConfig:
         optics: example-based optical model.
     """
 
-    sensor: str = "gelsight-mini"
+    sensor: str | SensorSpec = "gelsight-mini"
     calibration: str = "default"
     scale: float = 0.2
     seed: int = 0
@@ -190,6 +191,8 @@ def generate(
     if duplicated:
         raise TactbenchError(f"object ids repeat ({', '.join(duplicated[:3])}); give unique files")
     sensor = get_sensor(config.sensor)
+    if isinstance(config.sensor, str) and config.sensor not in SENSORS:
+        config = replace(config, sensor=sensor)  # a file's description travels to the workers
     calibration = load_calibration(config.calibration, sensor)
     results: list[dict] = []
     with DatasetWriter(out, dataset_attrs(config, calibration), order=ids) as writer:

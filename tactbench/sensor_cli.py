@@ -65,6 +65,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if not 0 <= args.holdout < 1:
         raise TactbenchError(f"--holdout {args.holdout} must be in [0, 1); 0.2 holds out a "
                              "fifth of the presses")
+    if not 16 <= args.bins <= 250:
+        raise TactbenchError(f"--bins {args.bins} is outside 16-250; Taxim uses 125")
     _check_outputs(args)
     if args.synthetic:
         return _synthetic(args, sensor, radius)

@@ -100,6 +100,11 @@ def test_calibrate_cli_on_a_datapack(tmp_path, presses, capsys):
     assert figure is not None and figure.shape[0] > 400  # four rows of presses
     assert load_calibration(tmp_path / "t.npz", SENSOR).meta["n_heldout"] == 5
     assert default.bins == 120
+    for flag, value, fragment in (("--bins", "5000", "outside 16-250"),
+                                  ("--holdout", "1.5", "must be in [0, 1)")):
+        assert main(["calibrate", "--presses", str(pack), flag, value, "--out",
+                     str(tmp_path / "x.npz")]) == 2
+        assert fragment in capsys.readouterr().err
 
 
 @pytest.mark.skipif(not taxim_available(), reason="needs the taxim wheel ('tactbench[real]')")
