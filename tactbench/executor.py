@@ -26,7 +26,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-from tactbench.errors import TactbenchError
+from tactbench.errors import TactbenchError, short_reason
 
 EXECUTORS = ("local", "ray")
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -177,12 +177,30 @@ def _ray_task(fn: Callable[[Any], Any], item: Any) -> Any:
     return fn(item)
 
 
+def _probe_head(address: str, timeout_s: float = 5.0) -> None:
+    """One TCP connection to a Ray head's ``host:port`` before ``ray.init``, which retries a
+    refused port for ever; TactbenchError when nothing answers."""
+    import socket
+
+    host, _, port = address.rpartition(":")
+    host = host.removeprefix("ray://") or "127.0.0.1"
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except (OSError, ValueError) as exc:
+        raise TactbenchError(f"no Ray head answers at {address} ({short_reason(exc)}); start "
+                             "one with `ray start --head` and pass the address it prints, or "
+                             "drop --address") from None
+
+
 def _run_ray(fn: Callable[[Any], Any], items: Sequence[Any], config: ExecutorConfig,
              on_result: Callable[[int, Any], None]) -> None:
     try:
         import ray
     except ImportError:
         raise TactbenchError("--executor ray needs Ray: pip install -e '.[ray]'") from None
+    if config.address not in (None, "auto") and not ray.is_initialized():
+        _probe_head(config.address)
     started = not ray.is_initialized()
     if started:
         try:

@@ -21,6 +21,20 @@ def _collect(fn, items, config) -> dict:
     return out
 
 
+def test_a_ray_address_nothing_answers_at_fails_at_once():
+    """127.0.0.1:1 (a refused port) made ray.init retry for ever."""
+    import time
+
+    import ray
+
+    if ray.is_initialized():
+        pytest.skip("a Ray instance of another test is running")
+    start = time.perf_counter()
+    with pytest.raises(TactbenchError, match="no Ray head answers at 127.0.0.1:1"):
+        run_tasks(abs, [1], ExecutorConfig("ray", 1, "127.0.0.1:1"), lambda i, v: None)
+    assert time.perf_counter() - start < 10
+
+
 def test_bad_executor_settings_are_one_clear_error():
     with pytest.raises(TactbenchError, match="choose one of local, ray"):
         ExecutorConfig("dask")
