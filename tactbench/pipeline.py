@@ -137,8 +137,8 @@ def render_touches(
     deformation = calibrated_deformation(config.deformation, calibration.meta)
     gel = np.stack([deform_gel(h, float(d), deformation) for h, d in pairs])
     gel = gel.astype(np.float32)
-    contact = [h > deformation.contact_scale * d for h, d in zip(height, press_depth,
-                                                                  strict=True)]
+    contact = ([h > deformation.contact_scale * d for h, d in zip(height, press_depth, strict=True)]
+               if calibration.shadows is not None else [None] * len(gel))  # measured shadows
     rgb = np.stack([render_tactile(g, calibration, sensor, config.optics, rng, c)
                     for g, c in zip(gel, contact, strict=True)])
     return gel, rgb

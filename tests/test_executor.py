@@ -27,11 +27,14 @@ def test_a_ray_address_nothing_answers_at_fails_at_once():
 
     import ray
 
-    if ray.is_initialized():
-        pytest.skip("a Ray instance of another test is running")
+    from tactbench.executor import _probe_head
+
     start = time.perf_counter()
     with pytest.raises(TactbenchError, match="no Ray head answers at 127.0.0.1:1"):
-        run_tasks(abs, [1], ExecutorConfig("ray", 1, "127.0.0.1:1"), lambda i, v: None)
+        _probe_head("127.0.0.1:1")
+    if not ray.is_initialized():  # through the executor too (a running Ray instance is reused)
+        with pytest.raises(TactbenchError, match="no Ray head answers at 127.0.0.1:1"):
+            run_tasks(abs, [1], ExecutorConfig("ray", 1, "127.0.0.1:1"), lambda i, v: None)
     assert time.perf_counter() - start < 10
 
 
