@@ -16,6 +16,19 @@ def _kasa_fit(pts: np.ndarray) -> tuple[float, float, float]:
     return cx, cy, float(np.sqrt(max(cx * cx + cy * cy - f, 0.0)))
 
 
+def _robust_fit(pts: np.ndarray, floor: float, min_points: int) -> tuple[float, float, float]:
+    """Algebraic circle fit refitted twice without points further than max(``floor``, 3 robust
+    sigmas) from the circle (stops when fewer than ``min_points`` would remain)."""
+    cx, cy, r = _kasa_fit(pts)
+    for _ in range(2):
+        res = np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r)
+        keep = res <= max(floor, 3.0 * 1.4826 * float(np.median(res)))
+        if keep.sum() < min_points:
+            break
+        cx, cy, r = _kasa_fit(pts[keep])
+    return cx, cy, r
+
+
 def find_contact_circle(image: np.ndarray, background: np.ndarray) -> tuple[float, float, float]:
     """Locate the contact circle of a ball press.
 
@@ -56,13 +69,7 @@ def find_contact_circle(image: np.ndarray, background: np.ndarray) -> tuple[floa
     if len(pts) < 8:
         raise TactbenchError("the contact blob has no usable outline (it fills the image or "
                              "sits on its border); press nearer the centre")
-    cx, cy, r = _kasa_fit(pts)
-    for _ in range(2):
-        res = np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r)
-        keep = res <= max(1.5, 3.0 * 1.4826 * float(np.median(res)))
-        if keep.sum() < 8:
-            break
-        cx, cy, r = _kasa_fit(pts[keep])
+    cx, cy, r = _robust_fit(pts, floor=1.5, min_points=8)
     if not (r > 2.0 and -r < cx < w + r and -r < cy < h + r):
         raise TactbenchError(f"contact circle fit failed (centre {cx:.0f},{cy:.0f}, radius "
                              f"{r:.1f} px); check the press image")
@@ -98,11 +105,5 @@ def _refine_circle(mag: np.ndarray, cx: float, cy: float, r: float) -> tuple[flo
         return float(cx), float(cy), float(r)
     pts = np.column_stack([cx + np.cos(theta[ok][good]) * edge[good],
                            cy + np.sin(theta[ok][good]) * edge[good]])
-    ncx, ncy, nr = _kasa_fit(pts)
-    for _ in range(2):
-        res = np.abs(np.hypot(pts[:, 0] - ncx, pts[:, 1] - ncy) - nr)
-        keep = res <= max(0.75, 3.0 * 1.4826 * float(np.median(res)))
-        if keep.sum() < 16:
-            break
-        ncx, ncy, nr = _kasa_fit(pts[keep])
+    ncx, ncy, nr = _robust_fit(pts, floor=0.75, min_points=16)
     return float(ncx), float(ncy), float(nr)
