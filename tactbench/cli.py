@@ -134,18 +134,15 @@ def _cmd_import_record(args: argparse.Namespace) -> int:
 
     from tactbench.dataset.ta_record import import_record
     from tactbench.eval.registry import perceive
+    from tactbench.images import read_frame
     from tactbench.sensor.presets import get_sensor
-    from tactbench.sensor.press_sets import read_rgb
 
     out = Path(args.out)
     writable_folder(out.parent, "--out")
     spec = get_sensor(args.sensor)
     seeing, frame = None, None
     if args.no_contact:
-        frame = read_rgb(Path(args.no_contact))
-        if frame.shape[:2] != (spec.rows, spec.cols):
-            raise TactbenchError(f"--no-contact {args.no_contact} is {frame.shape[1]}x"
-                                 f"{frame.shape[0]} px, the {spec.name} is {spec.cols}x{spec.rows}")
+        frame = read_frame(args.no_contact, spec.name, spec.rows, spec.cols, "--no-contact")
     if args.perception:
         seeing = partial(perceive, args.perception, sensor=spec.to_dict())
 

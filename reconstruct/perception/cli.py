@@ -248,15 +248,6 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
-def _read_rgb(path: Path, what: str):  # noqa: ANN202 - an (H, W, 3) uint8 array
-    import cv2
-
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise TactbenchError(f"cannot read {what} {path}; give a PNG or JPG file")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-
-
 def _preview(rgb, height, mask):  # noqa: ANN001, ANN202
     """image | indentation (colour-mapped, 0 to its maximum) | mask, as one BGR image."""
     import cv2
@@ -274,6 +265,7 @@ def _cmd_perceive(args: argparse.Namespace) -> int:
 
     from reconstruct.perception import load_perception, split_name
     from tactbench.dataset import sensor_description
+    from tactbench.images import read_frame
 
     sensor = sensor_description(args.sensor)
     kind, _ = split_name(args.perception)
@@ -286,20 +278,9 @@ def _cmd_perceive(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise TactbenchError(f"cannot create {out} ({exc.strerror}); pass a writable --out"
                              ) from None
-    size = (sensor["rows"], sensor["cols"])
-    frame = _read_rgb(Path(args.no_contact), "--no-contact frame")
-    if frame.shape[:2] != size:
-        raise TactbenchError(f"--no-contact {args.no_contact} is {frame.shape[1]}x"
-                             f"{frame.shape[0]} px but sensor {sensor['name']} is {size[1]}x"
-                             f"{size[0]}; give a frame of this sensor or the matching --sensor")
-    images = []
-    for p in args.images:
-        img = _read_rgb(Path(p), "image")
-        if img.shape[:2] != size:
-            raise TactbenchError(f"image {p} is {img.shape[1]}x{img.shape[0]} px but sensor "
-                                 f"{sensor['name']} is {size[1]}x{size[0]}; give images of "
-                                 "this sensor or the matching --sensor")
-        images.append(img)
+    shape = (sensor["name"], sensor["rows"], sensor["cols"])
+    frame = read_frame(args.no_contact, *shape, "--no-contact")
+    images = [read_frame(p, *shape) for p in args.images]
     perception = load_perception(args.perception, sensor)
     for p, img in zip(args.images, images, strict=True):
         geo = perception(img[None], frame)

@@ -19,10 +19,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from tactbench.errors import TactbenchError
+from tactbench.images import check_size, read_frame
 from tactbench.sensor.circles import find_contact_circle
 from tactbench.sensor.presets import SensorSpec
 
@@ -58,22 +58,6 @@ class PressSet:
                         tuple(self.names[i] for i in index), self.source)
 
 
-def read_rgb(path: Path) -> np.ndarray:
-    """An RGB uint8 image file (PNG or JPG); one-line TactbenchError when unreadable."""
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise TactbenchError(f"cannot read image {path}; give a PNG or JPG file")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-
-
-def _check_size(what: str, shape: tuple[int, ...], sensor: SensorSpec) -> None:
-    if tuple(shape[:2]) != (sensor.rows, sensor.cols) or len(shape) != 3 or shape[2] != 3:
-        got = f"{shape[1]}x{shape[0]} px" if len(shape) >= 2 else f"shape {shape}"
-        raise TactbenchError(f"{what} is {got} but sensor {sensor.name} is "
-                             f"{sensor.cols}x{sensor.rows}; pick the matching --sensor or "
-                             "give frames of this sensor")
-
-
 def _circles_checked(circles: np.ndarray, names: Sequence[str], ball_radius_px: float,
                      sensor: SensorSpec) -> np.ndarray:
     for name, (cx, cy, a) in zip(names, circles, strict=True):
@@ -104,13 +88,9 @@ def _read_frames(image_paths: Sequence[str | Path], background_path: str | Path,
                  sensor: SensorSpec) -> tuple[np.ndarray, np.ndarray]:
     """(K, H, W, 3) press images and the (H, W, 3) background, each checked against the
     sensor's size (the background first)."""
-    background = read_rgb(Path(background_path))
-    _check_size(f"background {background_path}", background.shape, sensor)
-    images = []
-    for p in image_paths:
-        img = read_rgb(Path(p))
-        _check_size(f"image {p}", img.shape, sensor)
-        images.append(img)
+    background = read_frame(background_path, sensor.name, sensor.rows, sensor.cols,
+                            "background")
+    images = [read_frame(p, sensor.name, sensor.rows, sensor.cols) for p in image_paths]
     return np.stack(images), background
 
 
@@ -173,8 +153,9 @@ def read_datapack(path: str | Path, sensor: SensorSpec, ball_radius_m: float) ->
     imgs, f0 = arrays["imgs"], arrays["f0"]
     if imgs.dtype != np.uint8 or imgs.ndim != 4 or f0.dtype != np.uint8:
         raise TactbenchError(f"{path}: imgs must be (K, H, W, 3) uint8 and f0 (H, W, 3) uint8")
-    _check_size(f"background f0 of {path}", f0.shape, sensor)
-    _check_size(f"images of {path}", imgs.shape[1:], sensor)
+    for what, shape in ((f"background f0 of {path}", f0.shape), (f"images of {path}",
+                                                                  imgs.shape[1:])):
+        check_size(what, shape, sensor.name, sensor.rows, sensor.cols)
     centre = np.asarray(arrays["touch_center"], dtype=np.float64).reshape(-1, 2)
     radius = np.asarray(arrays["touch_radius"], dtype=np.float64).reshape(-1)
     if not len(centre) == len(radius) == len(imgs):

@@ -85,7 +85,8 @@ def test_reconstruct_reads_no_ground_truth_and_imports_only_the_schema():
         text = path.read_text()
         assert "mesh_world" not in text and "ObjectRecord" not in text, path
         for mod in re.findall(r"^\s*(?:from|import) (tactbench[\w.]*)", text, re.M):
-            allowed = ["tactbench.dataset", "tactbench.errors", "tactbench.assets"]
+            allowed = ["tactbench.dataset", "tactbench.errors", "tactbench.assets",
+                       "tactbench.images"]
             if path.stem.startswith(("train", "data")):  # training corpora of priors/baselines
                 allowed.append("tactbench.shapes")
             assert mod in allowed, (path, mod)
