@@ -21,7 +21,7 @@ from tactbench.seeding import object_seed
 from tactbench.sensor.calibration import CalibrationTable, load_calibration
 from tactbench.sensor.deformation import DeformationConfig, calibrated_deformation, deform_gel
 from tactbench.sensor.optics import OpticsConfig, no_contact_frame, render_tactile
-from tactbench.sensor.presets import SENSORS, SensorSpec, get_sensor
+from tactbench.sensor.presets import SENSORS, SensorSpec, get_sensor, sensor_from_dict
 from tactbench.shapes import ObjectSpec, load_object_mesh
 
 
@@ -60,6 +60,23 @@ class GenerateConfig:
     def to_dict(self) -> dict:
         """JSON-ready settings (stored in the dataset and compared on resume)."""
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> GenerateConfig:
+        """The settings a dataset stores (``to_dict``, root attribute ``generator``)."""
+        def tuples(d: dict) -> dict:
+            return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+        sensor = data.get("sensor", "gelsight-mini")
+        return cls(
+            sensor=sensor if isinstance(sensor, str) else sensor_from_dict(sensor),
+            calibration=str(data.get("calibration", "default")),
+            scale=float(data.get("scale", 0.2)),
+            seed=int(data.get("seed", 0)),
+            contact=ContactConfig(**tuples(data.get("contact", {}))),
+            deformation=DeformationConfig(**tuples(data.get("deformation", {}))),
+            optics=OpticsConfig(**tuples(data.get("optics", {}))),
+        )
 
 
 def simulate_object(
@@ -123,7 +140,8 @@ def render_touches(
     calibration: CalibrationTable,
     seed: int,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Gel deformation and optics for a stack of height maps.
+    """Gel deformation and optics for a stack of height maps, the camera noise of touch k
+    drawn k-th from one stream seeded by ``seed``.
 
     Args:
         height: (K, H, W) float32 object indentation, metres.
@@ -133,15 +151,29 @@ def render_touches(
         gel (K, H, W) float32 metres and rgb (K, H, W, 3) uint8.
     """
     rng = np.random.default_rng(seed)
-    pairs = zip(height, press_depth, strict=True)
-    deformation = calibrated_deformation(config.deformation, calibration.meta)
-    gel = np.stack([deform_gel(h, float(d), deformation) for h, d in pairs])
-    gel = gel.astype(np.float32)
-    contact = ([h > deformation.contact_scale * d for h, d in zip(height, press_depth, strict=True)]
-               if calibration.shadows is not None else [None] * len(gel))  # measured shadows
-    rgb = np.stack([render_tactile(g, calibration, sensor, config.optics, rng, c)
-                    for g, c in zip(gel, contact, strict=True)])
+    pairs = [render_touch(h, d, sensor, config, calibration, rng)
+             for h, d in zip(height, press_depth, strict=True)]
+    h, w = sensor.rows, sensor.cols
+    gel = np.stack([g for g, _ in pairs]) if pairs else np.zeros((0, h, w), np.float32)
+    rgb = np.stack([c for _, c in pairs]) if pairs else np.zeros((0, h, w, 3), np.uint8)
     return gel, rgb
+
+
+def render_touch(
+    height: np.ndarray,
+    press_depth: float | np.floating,
+    sensor: SensorSpec,
+    config: GenerateConfig,
+    calibration: CalibrationTable,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One touch's gel (H, W) float32 metres and image (H, W, 3) uint8; draws its camera noise
+    from ``rng`` (the stream of its object, in touch order)."""
+    deformation = calibrated_deformation(config.deformation, calibration.meta)
+    gel = deform_gel(height, float(press_depth), deformation).astype(np.float32)
+    contact = (height > deformation.contact_scale * press_depth
+               if calibration.shadows is not None else None)  # measured shadows
+    return gel, render_tactile(gel, calibration, sensor, config.optics, rng, contact)
 
 
 def dataset_attrs(config: GenerateConfig, calibration: CalibrationTable) -> dict:

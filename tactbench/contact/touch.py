@@ -126,6 +126,40 @@ def _start_index(points: np.ndarray) -> int:
     return int(np.argmax(np.sum((points - points.mean(axis=0)) ** 2, axis=1)))
 
 
+@dataclass(frozen=True)
+class CandidateSet:
+    """The Poisson-disk candidates of one object and how each would be touched.
+
+    Attributes:
+        points, normals: (N, 3) float64 world surface points and their face normals.
+        depths: (N,) float64 press depth of each candidate, metres.
+        approaches: N approaches (None: occluded, see ``choose_approaches``).
+        order: (N,) int64 the farthest-point order in which ``generate`` tries them.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    depths: np.ndarray
+    approaches: list[Approach | None]
+    order: np.ndarray
+
+
+def candidate_set(scene: Scene, mesh: trimesh.Trimesh, centre: np.ndarray,
+                  config: ContactConfig, seed: int) -> CandidateSet:
+    """``config.candidates`` Poisson-disk candidates of ``mesh`` (world frame), their press
+    depths (seeded by ``seed``), approaches and farthest-point order."""
+    n_cand = config.candidates
+    points, normals = poisson_disk_candidates(mesh, n_cand, seed)
+    if config.press_depth_range is not None:
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 1]))
+        depths = rng.uniform(*config.press_depth_range, size=n_cand)
+    else:
+        depths = np.full(n_cand, config.press_depth)
+    approaches = choose_approaches(scene, points, normals, centre, config)
+    order = farthest_point_order(points, _start_index(points))
+    return CandidateSet(points, normals, depths, approaches, order)
+
+
 def simulate_contacts(
     mesh: trimesh.Trimesh,
     centre: np.ndarray,
@@ -148,24 +182,17 @@ def simulate_contacts(
     scene = Scene(mesh)
     rays = sensor_rays(sensor, config)
     n_cand = config.candidates
-    points, normals = poisson_disk_candidates(mesh, n_cand, seed)
-    if config.press_depth_range is not None:
-        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 1]))
-        depths = rng.uniform(*config.press_depth_range, size=n_cand)
-    else:
-        depths = np.full(n_cand, config.press_depth)
-    approaches = choose_approaches(scene, points, normals, centre, config)
-    order = farthest_point_order(points, _start_index(points))
+    cands = candidate_set(scene, mesh, centre, config, seed)
     target = config.stored_touches
     greedy = config.selection == "greedy"
     rejected = dict.fromkeys(REASONS, 0)
     valid: list[Touch] = []
     evaluated = 0
-    for i in order:
+    for i in cands.order:
         if greedy and len(valid) >= target:
             break
-        result = evaluate_candidate(scene, rays, approaches[i], float(depths[i]), sensor, config,
-                                    int(i))
+        result = evaluate_candidate(scene, rays, cands.approaches[i], float(cands.depths[i]),
+                                    sensor, config, int(i))
         evaluated += 1
         if isinstance(result, str):
             rejected[result] += 1
@@ -184,7 +211,7 @@ def simulate_contacts(
     else:
         keep = np.zeros(0, dtype=np.int64)
     chosen = [valid[k] for k in keep]
-    contacts = _stack(scene, rays, chosen, sensor, config)
+    contacts = stack_touches(scene, rays, chosen, sensor, config)
     if progress is not None:
         progress(n_cand, n_cand)
     return Contacts(
@@ -227,7 +254,7 @@ def simulate_touch(
     else:
         touches.append(result)
     return Contacts(
-        **_stack(scene, rays, touches, sensor, config),
+        **stack_touches(scene, rays, touches, sensor, config),
         n_candidates=1,
         n_evaluated=1,
         n_valid=len(touches),
@@ -236,10 +263,12 @@ def simulate_touch(
     )
 
 
-def _stack(
+def stack_touches(
     scene: Scene, rays: SensorRays, touches: list[Touch], sensor: SensorSpec,
     config: ContactConfig,
 ) -> dict[str, np.ndarray]:
+    """The :class:`Contacts` arrays of ``touches`` (pressed again where their maps were
+    dropped), with their virtual-camera depth and normal maps."""
     k, h, w = len(touches), sensor.rows, sensor.cols
     out = {
         "pose": np.zeros((k, 4, 4)),

@@ -54,6 +54,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                         "guidance.sds=cpu-fast, Stable Diffusion's CPU schedule)")
     p.add_argument("--sd-model", default=None, help="touchanything: local Stable Diffusion "
                    "folder (shorthand for --set guidance.sd_model=DIR)")
+    p.add_argument("--policy", default=None,
+                   help="choose each object's touches online with an active-touch policy "
+                   "(farthest | random | uncertainty | oracle, the last a ceiling that reads the "
+                   "ground truth; see docs/active.md) instead of reading the stored ones")
+    p.add_argument("--touches-out", default=None,
+                   help="with --policy: the dataset the chosen touches are written to (default "
+                   "OUT/touches/POLICY-tK.h5); `tactbench eval --data` on it re-evaluates them")
     p.add_argument("--stage-meshes", action="store_true",
                    help="also write each earlier stage's mesh (touchanything: "
                         "<object>.stage1.ply beside the final <object>.ply)")
@@ -131,9 +138,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     out = writable_folder(Path(args.out), "--out")
     remove_stale_temporaries(out)
     overrides = _overrides(args.set, args.guidance, args.sd_model, args.profile)
-    all_jobs, todo, info = runner.plan(args.data, methods, touches, args.profile, args.seed,
-                                       str(out), metric, args.perception, _names(args.objects),
-                                       overrides, args.stage_meshes)
+    all_jobs, todo, info = _plan(args, methods, touches, metric, out, overrides)
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     for t in info["short_touches"]:  # shown even with --quiet: it changes what the run means
         print(f"note: some objects have fewer than {t} touches stored; they use all they have",
@@ -159,7 +164,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     results = runner.collect(all_jobs)
     df = report.results_frame(results)
     labels = [runner.touches_label(t) for t in touches]
-    columns = [runner.column_label(m, args.perception) for m in methods]
+    columns = [runner.column_label(m, args.perception, args.policy) for m in methods]
     made = report.write_tables(df, out, columns, labels)
     print(tables.to_markdown(made[f"table1_t{labels[0]}_emd"]), end="")
     if len(labels) > 1:
@@ -180,6 +185,45 @@ def cmd_eval(args: argparse.Namespace) -> int:
                 log(f"figure: {png}")
     log(f"tables: {out / 'tables'}  ({len(results)} results, {n_failed} failed)")
     return 0
+
+
+def _plan(args: argparse.Namespace, methods: list[str], touches: list[int | None], metric: Any,
+          out: Path, overrides: tuple[tuple[str, str], ...]) -> tuple[list, list, dict]:
+    """The run's jobs (:func:`runner.plan`); with ``--policy``, first each touch count's
+    touches are chosen online and written to their own dataset, which the jobs then read."""
+    from tactbench.eval import runner
+
+    def plan(data: str, ts: list[int | None], policy: str | None = None) -> tuple:
+        return runner.plan(data, methods, ts, args.profile, args.seed, str(out), metric,
+                           args.perception, _names(args.objects), overrides,
+                           args.stage_meshes, policy)
+
+    if args.policy is None:
+        if args.touches_out:
+            raise TactbenchError("--touches-out is for --policy; add e.g. --policy uncertainty")
+        return plan(args.data, touches)
+    from tactbench.active.collect import collect_touches
+    from tactbench.dataset import open_dataset
+
+    if None in touches:
+        raise TactbenchError("--policy needs a number of touches (e.g. --touches 20), not 'all'")
+    plan(args.data, touches)  # every check of the source and the methods before any touch
+    with open_dataset(args.data) as ds:
+        fingerprint = runner.dataset_fingerprint(ds.attrs)
+    all_jobs, todo, info = [], [], {"short_touches": []}
+    for t in touches:
+        data = out / "touches" / f"{args.policy}-t{t}.h5"
+        if args.touches_out:  # several touch counts: one file each, named after it
+            given = Path(args.touches_out)
+            data = given if len(touches) == 1 else given.with_name(f"{given.stem}-t{t}.h5")
+        collect_touches(args.data, args.policy, int(t), data, args.seed, _names(args.objects),
+                        args.perception, ExecutorConfig(args.executor, args.jobs, args.address),
+                        not args.quiet, fingerprint)
+        jobs, left, part = plan(str(data), [t], args.policy)
+        all_jobs += jobs
+        todo += left
+        info["short_touches"] += part["short_touches"]
+    return all_jobs, todo, info
 
 
 def cmd_regress(args: argparse.Namespace) -> int:

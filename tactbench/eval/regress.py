@@ -29,8 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from tactbench.errors import TactbenchError
-from tactbench.eval.result_files import read_result, result_column
-from tactbench.eval.runner import software_versions
+from tactbench.eval.result_files import read_result, result_column, software_versions
 from tactbench.eval.tables import METRICS
 from tactbench.outputs import atomic_write
 

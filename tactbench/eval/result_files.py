@@ -6,9 +6,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import platform
+from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from tactbench.executor import CPU_PATHS
 from tactbench.outputs import atomic_write
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -24,14 +28,16 @@ def content_digest(result: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def column_label(method: str, perception: str) -> str:
+def column_label(method: str, perception: str, policy: str | None = None) -> str:
     """``method`` with the oracle perception, ``method@kind`` with a learned one
-    (``method@kind-<hash>`` for a user's weights file ``kind:PATH``)."""
-    if perception == "oracle":
-        return method
-    kind, _, path = perception.partition(":")
-    return f"{method}@{kind}" + (f"-{hashlib.sha256(path.encode()).hexdigest()[:6]}"
-                                 if path else "")
+    (``method@kind-<hash>`` for a user's weights file ``kind:PATH``), then ``+policy`` when an
+    active-touch policy chose the touches (``tactbench eval --policy``)."""
+    label = method
+    if perception != "oracle":
+        kind, _, path = perception.partition(":")
+        label += f"@{kind}" + (f"-{hashlib.sha256(path.encode()).hexdigest()[:6]}"
+                               if path else "")
+    return label + (f"+{policy}" if policy else "")
 
 
 def result_column(result: dict[str, Any]) -> str:
@@ -74,3 +80,18 @@ def store_result(job: Job, result: dict[str, Any], meshes: dict[str, bytes]) -> 
         atomic_write(ppath.with_suffix(f".{stage}.ply") if stage else ppath, ply)
     result = {**result, DIGEST_KEY: content_digest(result)}
     atomic_write(jpath, (json.dumps(result, indent=1, sort_keys=True) + "\n").encode())
+
+
+def software_versions(method_target: str | None = None) -> dict[str, str]:
+    """Versions of Python and the libraries that affect results (not imported to find them)."""
+    out = {"python": platform.python_version()}
+    for dist in ("tactbench", "numpy", "scipy", "trimesh", "manifold3d", "open3d-cpu", "open3d",
+                 "opencv-python-headless", "scikit-image", "shapely", "numba", "torch"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
+    out.update({var: os.environ[var] for var in CPU_PATHS if var in os.environ})
+    if method_target:
+        out["method_entry_point"] = method_target
+    return out

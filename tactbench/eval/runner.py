@@ -13,13 +13,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import platform
 import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib import metadata
 from typing import Any
 
 import numpy as np
@@ -34,10 +31,11 @@ from tactbench.eval.result_files import (
     column_label,
     read_result,
     result_paths,
+    software_versions,
     store_result,
     touches_label,
 )
-from tactbench.executor import CPU_PATHS, ExecutorConfig, TaskLost, run_tasks
+from tactbench.executor import ExecutorConfig, TaskLost, run_tasks
 from tactbench.seeding import object_seed
 
 RESULT_SCHEMA = 1
@@ -59,11 +57,12 @@ class Job:
     overrides: tuple[tuple[str, str], ...] = ()  # --set KEY=VALUE on the method config
     perception_id: str = "oracle"  # registry.perception_fingerprint: kind, weights, version
     stage_meshes: bool = False  # also write the meshes of a method's earlier stages
+    policy: str | None = None  # the active-touch policy that chose the touches (``data``)
 
     @property
     def label(self) -> str:
         """The results column (and folder) of this job: see :func:`column_label`."""
-        return column_label(self.method, self.perception)
+        return column_label(self.method, self.perception, self.policy)
 
 
 def parse_touches(text: str) -> int | None:
@@ -103,8 +102,10 @@ def job_key(job: Job, method_config: dict[str, Any], fingerprint: str, digest: s
     digest, so a regenerated file with other touches is evaluated again.
     """
     learned = {} if job.perception == "oracle" else {"perception_id": job.perception_id}
+    active = {} if job.policy is None else {"policy": job.policy}
     return _jsonable({
         **learned,
+        **active,
         "schema": RESULT_SCHEMA,
         "object_id": job.object_id,
         "method": job.method,
@@ -117,21 +118,6 @@ def job_key(job: Job, method_config: dict[str, Any], fingerprint: str, digest: s
         "data_fingerprint": fingerprint,
         "data_digest": digest,
     })
-
-
-def software_versions(method_target: str | None = None) -> dict[str, str]:
-    """Versions of Python and the libraries that affect results (not imported to find them)."""
-    out = {"python": platform.python_version()}
-    for dist in ("tactbench", "numpy", "scipy", "trimesh", "manifold3d", "open3d-cpu", "open3d",
-                 "opencv-python-headless", "scikit-image", "shapely", "numba", "torch"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            pass
-    out.update({var: os.environ[var] for var in CPU_PATHS if var in os.environ})
-    if method_target:
-        out["method_entry_point"] = method_target
-    return out
 
 
 def is_done(job: Job, key: dict[str, Any]) -> bool:
@@ -265,6 +251,7 @@ def _result_dict(job: Job, data: JobInput, cfg_dict: dict[str, Any], failure: st
         "n_touches": int(len(record.touches)),
         "perception": job.perception,
         "perception_id": job.perception_id,
+        "policy": job.policy,
         "status": "ok" if failure is None else "failed",
         "failure": failure,
         "traceback": tb,
@@ -335,7 +322,8 @@ def execute(jobs: list[Job], executor: ExecutorConfig,
 def plan(data: str, methods: list[str], touches: list[int | None], profile: str, seed: int,
          out: str, metric: MetricConfig, perception: str = "oracle",
          objects: list[str] | None = None, overrides: tuple[tuple[str, str], ...] = (),
-         stage_meshes: bool = False) -> tuple[list[Job], list[Job], dict[str, Any]]:
+         stage_meshes: bool = False, policy: str | None = None
+         ) -> tuple[list[Job], list[Job], dict[str, Any]]:
     """All jobs of a run and those still to do; also returns dataset info for the caller.
 
     Checks everything a user can get wrong (file, methods, profile, object ids) up front.
@@ -378,7 +366,7 @@ def plan(data: str, methods: list[str], touches: list[int | None], profile: str,
         for name in methods:
             for oid in ids:
                 job = Job(path, oid, name, profile, t, seed, perception, metric, str(out),
-                          own[name], perception_id, stage_meshes)
+                          own[name], perception_id, stage_meshes, policy)
                 all_jobs.append(job)
                 if not is_done(job, job_key(job, cfgs[name], fingerprint, digests[oid])):
                     todo.append(job)
