@@ -79,6 +79,21 @@ def summarise(res: Path, methods: list[str], policies: list[str], touches: int) 
     return {"emd": table, "policy_s": choose}
 
 
+def cavity_counts(data: Path, res: Path, policies: list[str], touches: int) -> dict:
+    """{policy: mean number of cavity touches (``cavity_touches``) per bowl and mug}."""
+    out = {}
+    with open_dataset(data) as ds:
+        ids = [i for i in ds.object_ids if ds.read(i, 0).category in CAVITIES]
+        recs = {i: ds.read(i, 0) for i in ids}
+    for p in policies:
+        path = res / "touches" / f"{p}-t{touches}.h5"
+        if path.exists() and ids:
+            with open_dataset(path) as ds:
+                out[p] = float(np.mean([cavity_touches(recs[i], ds.read(i).touches).sum()
+                                        for i in ids if i in ds]))
+    return out
+
+
 def print_summary(name: str, summary: dict) -> None:
     print(f"\n## {name}")
     print("| method | policy | objects | mean EMD | vs farthest | bowls+mugs | vs farthest |"
@@ -95,12 +110,30 @@ def print_summary(name: str, summary: dict) -> None:
             print(f"| {m} | {p}{mark} | {v['n']} | {v['mean']:.4f} | {rel} | {cav} | {crel} | "
                   f"{v['reconstruct_s']:.1f} |")
     for p, s in summary["policy_s"].items():
-        print(f"policy {p}: {s:.2f} s choosing per object")
+        cav = summary.get("cavity_touches", {}).get(p)
+        print(f"policy {p}: {s:.2f} s choosing per object"
+              + (f", {cav:.1f} touches in a cavity per bowl or mug" if cav is not None else ""))
+
+
+def cavity_touches(rec, touches, depth: float = 0.02) -> np.ndarray:
+    """(K,) bool: the touch is in a cavity: more than ``depth`` (normalised) inside the
+    object's convex hull (a bowl's or a mug's inside), or on a surface that faces the object
+    again (the ray out along its normal meets it: the inner side of a handle)."""
+    import trimesh
+
+    from tactbench.contact.raycast import Scene
+
+    mesh = trimesh.Trimesh(rec.vertices, rec.faces, process=False)
+    points = touches.contact_point / rec.scale
+    inside_hull = trimesh.proximity.signed_distance(mesh.convex_hull, points) > depth
+    normal = -touches.pose[:, :3, 2]  # the sensor's +z points into the surface
+    hits = Scene(mesh).cast(points + 2e-3 * normal, normal)
+    return inside_hull | np.isfinite(hits.t)
 
 
 def touch_figure(data: Path, res: Path, policies: list[str], touches: int, png: Path) -> None:
-    """Where each policy touched the first bowl and the first mug (contact points over the
-    true surface, seen from the side)."""
+    """Where each policy touched the first bowl and the first mug, front view over the
+    object's section: touches inside a cavity red, outside blue, with their count."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -114,20 +147,25 @@ def touch_figure(data: Path, res: Path, policies: list[str], touches: int, png: 
                              squeeze=False)
     for row, oid in enumerate(ids):
         rec = truth[oid]
-        surf = trimesh.sample.sample_surface(trimesh.Trimesh(rec.vertices, rec.faces), 3000,
-                                             seed=0)[0]
+        section = trimesh.Trimesh(rec.vertices, rec.faces).section(
+            plane_origin=[0, 0, 0], plane_normal=[0, 0, 1])
         for col, p in enumerate(policies):
             ax = axes[row][col]
-            ax.scatter(surf[:, 0], surf[:, 1], s=0.5, c="0.8")
+            for loop in (section.discrete if section is not None else []):
+                ax.plot(loop[:, 0], loop[:, 1], c="0.6", lw=0.8)
             path = res / "touches" / f"{p}-t{touches}.h5"
+            title = f"{oid}: {p}" + (" (ceiling)" if p == "oracle" else "")
             if path.exists():
                 with open_dataset(path) as ds:
-                    pts = ds.read(oid).touches.contact_point / rec.scale
-                ax.scatter(pts[:, 0], pts[:, 1], s=14, c=np.arange(len(pts)), cmap="viridis")
-            ax.set_title(f"{oid}: {p}" + (" (ceiling)" if p == "oracle" else ""), fontsize=9)
+                    ts = ds.read(oid).touches
+                pts, inside = ts.contact_point / rec.scale, cavity_touches(rec, ts)
+                ax.scatter(pts[:, 0], pts[:, 1], s=16, c=np.where(inside, "tab:red", "tab:blue"))
+                title += f"\n{int(inside.sum())} of {len(pts)} in a cavity"
+            ax.set_title(title, fontsize=9)
             ax.set_aspect("equal")
             ax.axis("off")
-    fig.suptitle(f"{touches} touches per policy (colour: touch order), front view")
+    fig.suptitle(f"{touches} touches per policy, front view over the section z = 0 "
+                 "(red: inside a cavity)", fontsize=10)
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=110, bbox_inches="tight")
     print(f"figure: {png}")
@@ -153,6 +191,8 @@ def main() -> None:
             res = run(args.out, name, int(n) if n else None, methods, policies, args.touches,
                       args.jobs)
         summary[name] = summarise(res, methods, policies, args.touches)
+        summary[name]["cavity_touches"] = cavity_counts(args.out / f"{name}.h5", res, policies,
+                                                        args.touches)
         print_summary(spec, summary[name])
         if args.figure and name == "bench-v1":
             touch_figure(args.out / f"{name}.h5", res, policies, args.touches, args.figure)

@@ -132,9 +132,10 @@ def compare(reference: dict[str, Any], results: dict[tuple[str, str], dict]) -> 
                 continue
             value = (res.get("metrics") or {}).get(metric)
             got = (res.get("data") or {}).get("digest")
-            if digests.get(oid) and got and got != digests[oid]:
+            want = digests.get(digest_key(res))
+            if want and got and got != want:
                 rows.append(Comparison(method, oid, ref, value, DIFFERENT,
-                                       f"data digest {got}, reference {digests[oid]}"))
+                                       f"data digest {got}, reference {want}"))
                 continue
             if res.get("status") != "ok" or value is None or not math.isfinite(value):
                 rows.append(Comparison(method, oid, ref, None, "FAILED",
@@ -194,6 +195,13 @@ def format_comparison(rows: list[Comparison], metric: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def digest_key(result: dict[str, Any]) -> str:
+    """Where a result's data digest is kept in a reference: its object id, or ``id+policy``
+    for touches an active-touch policy chose (other touches of the same object)."""
+    policy = result.get("policy")
+    return str(result["object_id"]) + (f"+{policy}" if policy else "")
+
+
 def build_reference(results: dict[tuple[str, str], dict], metric: str, touches: str,
                     profile: str, tolerance: dict[str, float] | None = None) -> dict[str, Any]:
     """A reference dict from results; TactbenchError if any result failed or none exist."""
@@ -210,10 +218,10 @@ def build_reference(results: dict[tuple[str, str], dict], metric: str, touches: 
     for (m, o), r in sorted(results.items()):
         entries.setdefault(m, {})[o] = float(r["metrics"][metric])
         prints.add((r.get("data") or {}).get("fingerprint"))
-        digest = (r.get("data") or {}).get("digest")
-        if digest and digests.setdefault(o, digest) != digest:
-            raise TactbenchError(f"results of {o} come from different data (digests "
-                                 f"{digests[o]} and {digest}); rerun eval on one dataset")
+        digest, key = (r.get("data") or {}).get("digest"), digest_key(r)
+        if digest and digests.setdefault(key, digest) != digest:
+            raise TactbenchError(f"results of {key} come from different data (digests "
+                                 f"{digests[key]} and {digest}); rerun eval on one dataset")
     return {
         "schema": REFERENCE_SCHEMA, "metric": metric, "touches": touches, "profile": profile,
         "tolerance": dict(tolerance or DEFAULT_TOLERANCE), "rule": RULE,

@@ -109,3 +109,15 @@ def test_eval_policy_bad_input_is_one_line(small, tmp_path, capsys) -> None:
     assert "needs a number of touches" in capsys.readouterr().err
     assert main([*base, "--touches-out", str(tmp_path / "x.h5")]) == 2
     assert "--touches-out is for --policy" in capsys.readouterr().err
+
+
+def test_hull_landings_meet_the_hull_or_fall_back_to_the_nearest_approach() -> None:
+    from tactbench.active.policies.points import hull_landings
+
+    cube = np.array([[x, y, z] for x in (-0.2, 0.2) for y in (-0.2, 0.2) for z in (-0.2, 0.2)])
+    lines = np.array([[0.6, 0.0, 0.0, -1.0, 0.0, 0.0],    # hits the face x = 0.2
+                      [0.6, 0.5, 0.0, -1.0, 0.0, 0.0]])   # passes above the hull
+    landing = hull_landings(cube, lines)
+    assert np.allclose(landing[0], [0.2, 0.0, 0.0], atol=1e-6)
+    assert np.allclose(landing[1], [0.0, 0.5, 0.0], atol=1e-6)  # closest to the centroid
+    assert np.allclose(hull_landings(cube[:3], lines)[0], [-0.2, 0.0, 0.0], atol=1e-6)  # no hull

@@ -136,7 +136,9 @@ def test_the_committed_ci_reference_covers_the_ci_sets():
     for method in ("hull", "poisson", "tactile-only", "touchsdf", "touchanything"):
         assert method in installed() and set(ref["entries"][method]) == ids
         assert all(0 < v < 1 for v in ref["entries"][method].values())
-    assert set(ref["digests"]) == ids
+    ci = {s.object_id for s in resolve_shapes("ci")}
+    assert set(ref["entries"]["tactile-only+uncertainty"]) == ci  # the active row (issue 30)
+    assert set(ref["digests"]) == ids | {f"{i}+uncertainty" for i in ci}
 
 
 def test_update_records_the_data_digests(reference: Path):
@@ -155,6 +157,27 @@ def test_other_data_is_its_own_failure(reference: Path, tmp_path: Path, capsys):
     assert rows[("hull", "bottle-0000")] == "ok"
     assert "REGRESSED" not in out
     assert "different data for mug-0000" in out and "constraints.txt" in out
+
+
+def test_touches_a_policy_chose_keep_their_own_digest(tmp_path: Path, capsys):
+    """An active row's touches differ from the stored ones of the same object: the reference
+    keeps both digests, and each result is compared with its own."""
+    res = write_results(tmp_path / "r", {("hull", "mug-0000"): 0.06})
+    active = {"method": "hull", "column": "hull+random", "policy": "random",
+              "object_id": "mug-0000", "profile": "cpu-fast", "touches": "20", "status": "ok",
+              "failure": None, "metrics": {"emd": 0.05}, "data": {"fingerprint": "xyz",
+                                                                  "digest": "chosen"}}
+    path = res / "hull+random" / "t20" / "mug-0000.json"
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps({**active, DIGEST_KEY: content_digest(active)}))
+    ref = tmp_path / "ref.json"
+    assert main(["regress", "--reference", str(ref), "--results", str(res), "--update"]) == 0
+    assert load_reference(ref)["digests"] == {"mug-0000": "d-mug-0000",
+                                              "mug-0000+random": "chosen"}
+    assert run(ref, res) == 0
+    other = {**active, "data": {"digest": "other"}}
+    path.write_text(json.dumps({**other, DIGEST_KEY: content_digest(other)}))
+    assert run(ref, res) == 1 and "DIFFERENT-DATA" in capsys.readouterr().out
 
 
 def test_results_of_two_datasets_cannot_make_a_reference(tmp_path: Path, capsys):
