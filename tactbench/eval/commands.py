@@ -141,8 +141,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     all_jobs, todo, info = _plan(args, methods, touches, metric, out, overrides)
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     for t in info["short_touches"]:  # shown even with --quiet: it changes what the run means
-        print(f"note: some objects have fewer than {t} touches stored; they use all they have",
-              file=sys.stderr)
+        print(f"note: some objects have fewer than {t} touches stored; they use all they have "
+              "and their results are filed under that number (e.g. t8)", file=sys.stderr)
     log(f"eval: {len(all_jobs)} jobs, {len(all_jobs) - len(todo)} already done, "
         f"{len(todo)} to run with --jobs {args.jobs}"
         + (f" on Ray ({args.address or 'local'})" if args.executor == "ray" else ""))
@@ -163,7 +163,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         return 130
     results = runner.collect(all_jobs)
     df = report.results_frame(results)
-    labels = [runner.touches_label(t) for t in touches]
+    labels = list(dict.fromkeys(runner.touches_label(j.touches) for j in all_jobs))
     columns = [runner.column_label(m, args.perception, args.policy) for m in methods]
     made = report.write_tables(df, out, columns, labels)
     print(tables.to_markdown(made[f"table1_t{labels[0]}_emd"]), end="")

@@ -58,6 +58,7 @@ class Job:
     perception_id: str = "oracle"  # registry.perception_fingerprint: kind, weights, version
     stage_meshes: bool = False  # also write the meshes of a method's earlier stages
     policy: str | None = None  # the active-touch policy that chose the touches (``data``)
+    asked: int | None = None  # the touches asked for, when fewer were stored (then used)
 
     @property
     def label(self) -> str:
@@ -171,9 +172,9 @@ def compute_job(task: tuple[Job, JobInput]) -> tuple[dict[str, Any], dict[str, b
                                       job.overrides)
     record = data.record
     notes: list[str] = []
-    if job.touches is not None and data.stored < job.touches:
+    if job.asked is not None:
         notes.append(f"only {data.stored} touches stored; used all of them instead of "
-                     f"{job.touches}")
+                     f"{job.asked}")
     last_progress: list[str] = []
 
     def progress(fraction: float, message: str) -> None:
@@ -361,12 +362,17 @@ def plan(data: str, methods: list[str], touches: list[int | None], profile: str,
     if unused:
         raise TactbenchError(f"--set {unused[0]}: none of the methods {', '.join(methods)} has "
                              "that setting; see docs/methods.md for each method's fields")
-    all_jobs, todo = [], []
+    all_jobs, todo, planned = [], [], set()
     for t in touches:
         for name in methods:
             for oid in ids:
-                job = Job(path, oid, name, profile, t, seed, perception, metric, str(out),
-                          own[name], perception_id, stage_meshes, policy)
+                short = t is not None and stored[oid] < t  # filed under the touches used
+                job = Job(path, oid, name, profile, stored[oid] if short else t, seed,
+                          perception, metric, str(out), own[name], perception_id, stage_meshes,
+                          policy, t if short else None)
+                if (name, oid, job.touches) in planned:
+                    continue
+                planned.add((name, oid, job.touches))
                 all_jobs.append(job)
                 if not is_done(job, job_key(job, cfgs[name], fingerprint, digests[oid])):
                     todo.append(job)

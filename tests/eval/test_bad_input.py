@@ -105,6 +105,8 @@ def test_too_few_stored_touches_are_said_even_when_quiet(tiny_dataset, tmp_path,
     argv[argv.index("--method") + 1] = "hull"
     assert main(argv) == 0
     assert "fewer than 50 touches stored" in capsys.readouterr().err
+    assert (tmp_path / "res" / "hull" / "t8").is_dir()  # filed under the touches used
+    assert not (tmp_path / "res" / "hull" / "t50").exists()
 
 
 def test_stage1_steps_of_the_wrong_type(tiny_dataset, tmp_path, capsys):

@@ -148,8 +148,8 @@ def test_an_interrupted_run_loses_only_the_object_in_progress(tiny_dataset, tmp_
 def test_the_method_gets_touches_sensor_and_prompt_only(tiny_dataset, tmp_path, fakes):
     out = tmp_path / "res"
     assert evaluate(tiny_dataset, out, "--method", "spy", "--touches", "12", *FAST) == 0
-    r = load(out, "spy", "box_000", "12")
-    assert r["n_touches"] == 8
+    r = load(out, "spy", "box_000", "8")  # filed under the touches used
+    assert r["n_touches"] == 8 and r["touches"] == "8" and not (out / "spy" / "t12").exists()
     assert r["notes"][0] == "only 8 touches stored; used all of them instead of 12"
     assert r["notes"][1] == ("saw ('TouchSet', ['camera_offset', 'cols', 'dome_height', 'gel', "
                              "'name', 'pixel_size', "
