@@ -10,7 +10,7 @@ with z-depth d back-projects to the sensor point
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,9 @@ class TactileObservations:
         points: (N,3) float64 world points of every contact pixel (touch-major, row-major).
         point_normals: (N,3) float64 their unit world normals.
         point_touch: (N,) int index of the touch each point came from.
+        approach_start: (K,3) float64 world point where each touch's free straight approach
+            began (active touch; None when the touches do not say): the sensor's tube from
+            there to ``APPROACH_CLEARANCE`` before the contact point held no object.
     """
 
     camera: VirtualCamera
@@ -55,6 +58,7 @@ class TactileObservations:
     points: np.ndarray
     point_normals: np.ndarray
     point_touch: np.ndarray
+    approach_start: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.pose.shape[0])
@@ -79,8 +83,11 @@ class TactileObservations:
             )
         depth, normal, _ = perceive_touches(perception, touches, sensor)
         contact_point = touches.contact_point if kind == "oracle" else None
-        return cls.from_camera_maps(cam, perception, touches.rgb, depth, normal, touches.pose,
-                                    touches.press_depth, contact_point)
+        obs = cls.from_camera_maps(cam, perception, touches.rgb, depth, normal, touches.pose,
+                                   touches.press_depth, contact_point)
+        if touches.approach_start is None:
+            return obs
+        return replace(obs, approach_start=np.asarray(touches.approach_start, np.float64))
 
     @classmethod
     def from_camera_maps(

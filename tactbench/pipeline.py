@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -64,8 +65,14 @@ class GenerateConfig:
     @classmethod
     def from_dict(cls, data: dict) -> GenerateConfig:
         """The settings a dataset stores (``to_dict``, root attribute ``generator``)."""
-        def tuples(d: dict) -> dict:
-            return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        def part(cls_: type, name: str) -> Any:
+            given = dict(data.get(name, {}))
+            unknown = sorted(set(given) - {f.name for f in fields(cls_)})
+            if unknown:
+                raise TactbenchError(f"the dataset's generate settings hold {name}.{unknown[0]}, "
+                                     "which this tactbench does not know; use the version "
+                                     "that made it, or generate the data again")
+            return cls_(**{k: tuple(v) if isinstance(v, list) else v for k, v in given.items()})
 
         sensor = data.get("sensor", "gelsight-mini")
         return cls(
@@ -73,9 +80,9 @@ class GenerateConfig:
             calibration=str(data.get("calibration", "default")),
             scale=float(data.get("scale", 0.2)),
             seed=int(data.get("seed", 0)),
-            contact=ContactConfig(**tuples(data.get("contact", {}))),
-            deformation=DeformationConfig(**tuples(data.get("deformation", {}))),
-            optics=OpticsConfig(**tuples(data.get("optics", {}))),
+            contact=part(ContactConfig, "contact"),
+            deformation=part(DeformationConfig, "deformation"),
+            optics=part(OpticsConfig, "optics"),
         )
 
 

@@ -1,5 +1,6 @@
 """End-to-end simulation: determinism, resume, --jobs, dataset contents."""
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -82,3 +83,17 @@ def test_resume_with_other_settings_is_refused(tmp_path):
     generate(specs, _config(touches=3), out, show_progress=False)
     with pytest.raises(TactbenchError, match="different settings"):
         generate(specs, _config(touches=5), out, show_progress=False)
+
+
+def test_generate_settings_round_trip_through_the_dataset_form() -> None:
+    from tactbench.contact import ContactConfig
+    from tactbench.errors import TactbenchError
+    from tactbench.pipeline import GenerateConfig
+
+    config = GenerateConfig(seed=3, contact=ContactConfig(touches=7, perceive_grid=(12, 16),
+                                                          press_depth_range=(5e-4, 1e-3)))
+    assert GenerateConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+    broken = config.to_dict()
+    broken["contact"]["sparkle"] = 1
+    with pytest.raises(TactbenchError, match="contact.sparkle"):
+        GenerateConfig.from_dict(broken)

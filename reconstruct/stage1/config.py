@@ -32,7 +32,11 @@ class SamplerConfig:
 
     rays: contact rays (SDF terms); normal_rays: how many of them get a normal (finite
     differences); render_rays: contact rays volume-rendered for the depth and normal L1
-    (0: none); free_points: free-space points in the sensors' volumes; eikonal_points: uniform
+    (0: none); free_points: free-space points in the sensors' volumes; path_points: free-space
+    points in the tubes the sensors' approaches swept (touches that carry ``approach_start``,
+    i.e. active touch; nothing is drawn for others; 0 by default: at cpu-fast they open
+    cavities only in part and did not lower the EMD on train seeds, docs/active.md);
+    eikonal_points: uniform
     points in the bound cube; hull_points: points of the hull term (``LossWeights.hull > 0``).
     band_in, band_out: depth of the SDF bands behind / in front of the observed surface;
     free_depth: the free segment starts this far behind the gel; free_clearance: it stops this
@@ -43,6 +47,7 @@ class SamplerConfig:
     normal_rays: int = 512
     render_rays: int = 0
     free_points: int = 2048
+    path_points: int = 0
     eikonal_points: int = 1024
     hull_points: int = 2048
     band_in: float = 1e-3
@@ -53,7 +58,7 @@ class SamplerConfig:
     def __post_init__(self) -> None:
         _require(self.rays >= 1 and 0 <= self.normal_rays <= self.rays, "sampler",
                  "rays >= 1 and 0 <= normal_rays <= rays")
-        _require(min(self.render_rays, self.free_points, self.eikonal_points,
+        _require(min(self.render_rays, self.free_points, self.path_points, self.eikonal_points,
                      self.hull_points) >= 0, "sampler", "point counts >= 0")
         _require(min(self.band_in, self.band_out, self.free_clearance) >= 0
                  and self.free_depth > 0, "sampler", "bands and clearances >= 0, free_depth > 0")

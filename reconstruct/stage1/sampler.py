@@ -5,7 +5,10 @@ rays that end on the observed surface (range ``t*``, outward normal ``n``); ever
 footprint, touched or not, gives a ray through the sensor's own volume, which must be empty:
 from ``free_depth`` behind the gel up to ``band_out`` before the observed surface (contact
 pixels) or up to ``free_clearance`` before the undeformed gel plane (pixels without contact,
-where the object may still lie just beyond the gel). World frame, metres, float32.
+where the object may still lie just beyond the gel). Touches that say where their straight
+approach began (``approach_start``: active touch) add the tube the sensor swept on the way, as
+wide as the sensor's shorter side, which was free too (:func:`approach_tubes`). World frame,
+metres, float32.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from torch import Tensor
 
 from reconstruct.observations import TactileObservations
 from reconstruct.stage1.config import SamplerConfig
+from tactbench.dataset.schema import APPROACH_CLEARANCE
 from tactbench.errors import TactbenchError
 
 
@@ -53,7 +57,9 @@ class TactileData:
     points, normals, dirs (N,3): contact points, unit outward normals, unit ray directions;
     t_obs (N,): range along the ray; touch, pixel (N,) long: touch and flat pixel index.
     centres (K,3), rot (K,3,3): world camera centres and rotations; pix_dirs (P,3) unit
-    camera-frame pixel directions; free_lo (P,) and free_hi (K,P): free segment of every ray.
+    camera-frame pixel directions; free_lo (P,) and free_hi (K,P): free segment of every ray;
+    tube_start, tube_end (T,3) and tube_radius: the approach tubes (None: the touches carry no
+    approach starts).
     """
 
     points: Tensor
@@ -67,6 +73,9 @@ class TactileData:
     pix_dirs: Tensor
     free_lo: Tensor
     free_hi: Tensor
+    tube_start: Tensor | None = None
+    tube_end: Tensor | None = None
+    tube_radius: float = 0.0
 
     @classmethod
     def from_observations(cls, obs: TactileObservations, sampler: SamplerConfig) -> TactileData:
@@ -95,6 +104,8 @@ class TactileData:
         def f32(a: np.ndarray) -> Tensor:
             return torch.tensor(np.ascontiguousarray(a), dtype=torch.float32)
 
+        tubes = approach_tubes(obs)
+
         return cls(
             points=f32(obs.points),
             normals=f32(obs.point_normals),
@@ -107,6 +118,9 @@ class TactileData:
             pix_dirs=f32(pix),
             free_lo=f32(lo),
             free_hi=f32(hi_free),
+            tube_start=None if tubes is None else f32(tubes[0]),
+            tube_end=None if tubes is None else f32(tubes[1]),
+            tube_radius=0.0 if tubes is None else tubes[2],
         )
 
     def __len__(self) -> int:
@@ -114,7 +128,8 @@ class TactileData:
 
     def sample(self, sampler: SamplerConfig, generator: torch.Generator) -> TactileBatch:
         """Seeded batch: ``sampler.rays`` contact pixels (with replacement) and
-        ``sampler.free_points`` free-space points.
+        ``sampler.free_points`` free-space points (plus ``sampler.path_points`` in the
+        approach tubes, when there are any).
 
         Draw order from ``generator``: pixel indices, normal offsets, band offsets, free-space
         touch indices, pixels and depths. Offsets are uniform in ``[-band_in, band_out]``.
@@ -133,6 +148,8 @@ class TactileData:
         t = lo + u * (hi - lo)
         d_free = torch.einsum("nij,nj->ni", self.rot[k_free], self.pix_dirs[p_free])
         free = self.centres[k_free] + t[:, None] * d_free
+        if self.tube_start is not None and sampler.path_points:  # drawn last: old draws stay
+            free = torch.cat([free, self._tube_points(sampler.path_points, g)])
         touch = self.touch[idx]
         return TactileBatch(
             surface=p,
@@ -148,3 +165,48 @@ class TactileData:
             t_near=self.free_lo[self.pixel[idx]],
         )
 
+    def _tube_points(self, n: int, g: torch.Generator) -> Tensor:
+        """``n`` points uniform along the approach tubes, uniform over their discs."""
+        k = torch.randint(0, self.tube_start.shape[0], (n,), generator=g)
+        u = torch.rand(n, generator=g)
+        radius = self.tube_radius * torch.sqrt(torch.rand(n, generator=g))
+        angle = 2 * torch.pi * torch.rand(n, generator=g)
+        a, b = self.tube_start[k], self.tube_end[k]
+        axis = (b - a) / torch.linalg.norm(b - a, dim=1, keepdim=True)
+        helper = torch.where(axis[:, :1].abs() < 0.9, torch.tensor([[1.0, 0.0, 0.0]]),
+                             torch.tensor([[0.0, 1.0, 0.0]]))
+        side = torch.linalg.cross(axis, helper)
+        side = side / torch.linalg.norm(side, dim=1, keepdim=True)
+        up = torch.linalg.cross(axis, side)
+        lateral = (torch.cos(angle) * radius)[:, None] * side \
+            + (torch.sin(angle) * radius)[:, None] * up
+        return a + u[:, None] * (b - a) + lateral
+
+
+def approach_tubes(obs: TactileObservations, reach: float = 1.5
+                   ) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The free tubes of the touches' approaches: start (T,3), end (T,3) world metres and the
+    radius (half the sensor's shorter side), or None when the touches carry no approach starts.
+
+    Each runs from the touch's ``approach_start`` to ``APPROACH_CLEARANCE`` before its contact
+    point, cut to ``reach`` times the contact points' bounding sphere (where the field is);
+    tubes shorter than a millimetre are left out.
+    """
+    if obs.approach_start is None or len(obs.points) == 0:
+        return None
+    centre, radius = obs.bounding_sphere()
+    start, contact = np.asarray(obs.approach_start), np.asarray(obs.contact_point)
+    length = np.linalg.norm(start - contact, axis=1)
+    axis = (start - contact) / np.maximum(length, 1e-12)[:, None]
+    end = contact + APPROACH_CLEARANCE * axis
+    rel = end - centre  # leave the sphere of reach * radius: |rel + s axis| = reach * radius
+    b = np.sum(rel * axis, axis=1)
+    exit_s = -b + np.sqrt(np.maximum(b * b - np.sum(rel * rel, axis=1)
+                                     + (reach * radius) ** 2, 0.0))
+    span = np.minimum(length - APPROACH_CLEARANCE, exit_s)
+    keep = span > 1e-3
+    if not keep.any():
+        return None
+    cam = obs.camera
+    tube_radius = 0.5 * min(cam.rows, cam.cols) * cam.pixel_size
+    return end[keep], (end + span[:, None] * axis)[keep], float(tube_radius)

@@ -24,7 +24,9 @@ scale, the object's bounding-box centre at 0 and its diagonal 1):
   the fixed farthest-point order ``generate`` tries them in, ``no_contact`` (H, W, 3) uint8
   and ``touches`` (none yet).
 - ``step`` info: ``touches`` (every valid touch so far in the dataset's form: the arrays of a
-  ``TouchSet``, ``TouchSet(**info["touches"])``),
+  ``TouchSet``, ``TouchSet(**info["touches"])``, with ``approach_start``: the whole line from
+  its entry point when the simulator found the sensor's tube along it clear, else the last
+  standoff),
   ``candidate`` (-1 for a continuous request), ``rejected`` (the reason or None), ``requests``.
 - the episode terminates after K valid touches and is truncated after ``max_requests``
   requests (default N).
@@ -40,6 +42,7 @@ import numpy as np
 from gymnasium import spaces
 
 from tactbench.active.objects import ActiveObject, ObjectSource
+from tactbench.active.paths import approach_start
 from tactbench.active.truth import Sealed
 from tactbench.contact.config import ContactConfig
 from tactbench.contact.poses import NORMAL, RADIAL, Approach
@@ -58,7 +61,7 @@ ENV_ID = "tactbench/ActiveTouch-v0"
 PERCEPTIONS = ("oracle", "image")
 ACTIONS = ("discrete", "continuous")
 TOUCH_KEYS = ("rgb", "height", "gel", "depth", "normal", "mask", "pose", "press_depth",
-              "contact_area", "contact_point")
+              "contact_area", "contact_point", "approach_start")
 
 
 def candidate_lines(approaches: list[Approach | None], points: np.ndarray, radius: float,
@@ -146,16 +149,17 @@ class ActiveTouchEnv(gym.Env):
         oseed = object_seed(self.config.seed, obj.object_id)
         scene = Scene(world)
         cands = candidate_set(scene, world, np.zeros(3), self.contact, oseed)
+        radius = 0.5 + self.contact.standoff / scale
+        lines = candidate_lines(cands.approaches, cands.points / scale, radius, scale)
         self._truth = Sealed(scene=scene, rays=sensor_rays(self.sensor, self.contact),
-                             candidates=cands, render_rng=np.random.default_rng(oseed))
+                             candidates=cands, lines=lines,
+                             render_rng=np.random.default_rng(oseed))
         self._no_contact = no_contact_frame(self.calibration, self.sensor, self.config.optics,
                                             np.random.default_rng([oseed, 1]))
         self._touches, self._requests = [], 0
-        radius = 0.5 + self.contact.standoff / scale
         info = {"object_id": obj.object_id, "category": obj.category, "prompt": obj.prompt,
                 "scale": scale, "budget": self.budget, "sensor": self.sensor.to_dict(),
-                "candidates": candidate_lines(cands.approaches, cands.points / scale, radius,
-                                              scale),
+                "candidates": lines.copy(),
                 "protocol_order": np.array(cands.order, dtype=np.int64),
                 "no_contact": self._no_contact.copy(), "touches": self.touch_set()}
         return self._empty_observation(), info
@@ -169,9 +173,9 @@ class ActiveTouchEnv(gym.Env):
             raise TactbenchError("the episode is over; call reset()")
         self._requests += 1
         with self._truth.unsealed() as truth:
-            candidate, result = self._request(truth, action)
+            candidate, result, line = self._request(truth, action)
             if isinstance(result, Touch):
-                touch = self._record(truth, result)
+                touch = self._record(truth, result, line)
         if isinstance(result, Touch):
             self._touches.append(touch)
             obs = self._observation(touch)
@@ -184,19 +188,27 @@ class ActiveTouchEnv(gym.Env):
         return obs, 0.0, terminated, truncated, info
 
     # -- the simulation ------------------------------------------------------------------
-    def _request(self, truth: Sealed, action: Any) -> tuple[int, Touch | str]:
+    def _request(self, truth: Sealed, action: Any
+                 ) -> tuple[int, Touch | str, tuple[np.ndarray, np.ndarray]]:
+        """The candidate index (-1: continuous), the touch or rejection, and the request's
+        approach line (world entry point, unit direction of motion)."""
         cands = truth.candidates
         if isinstance(self.action_space, spaces.Discrete):
             i = int(action)
             if not 0 <= i < self.n_candidates:
                 raise TactbenchError(f"action {action!r} is not a candidate index 0-"
                                      f"{self.n_candidates - 1}")
-            return i, evaluate_candidate(truth.scene, truth.rays, cands.approaches[i],
-                                         float(cands.depths[i]), self.sensor, self.contact, i)
-        approach = self._line_approach(truth.scene, np.asarray(action, dtype=np.float64))
-        return -1, evaluate_candidate(truth.scene, truth.rays, approach,
-                                      float(self.contact.press_depth), self.sensor,
-                                      self.contact, -1)
+            line = truth.lines[i]
+            result = evaluate_candidate(truth.scene, truth.rays, cands.approaches[i],
+                                        float(cands.depths[i]), self.sensor, self.contact, i)
+            return i, result, (line[:3] * self.config.scale, line[3:])
+        action = np.asarray(action, dtype=np.float64)
+        approach = self._line_approach(truth.scene, action)
+        result = evaluate_candidate(truth.scene, truth.rays, approach,
+                                    float(self.contact.press_depth), self.sensor,
+                                    self.contact, -1)
+        move = action[3:] / np.linalg.norm(action[3:])
+        return -1, result, (action[:3] * self.config.scale, move)
 
     def _line_approach(self, scene: Scene, action: np.ndarray) -> Approach | None:
         """The approach of a continuous request: the first surface hit along its line."""
@@ -215,13 +227,18 @@ class ActiveTouchEnv(gym.Env):
         return Approach(-move, start, start + hits.t[0] * move,
                         RADIAL if through_centre else NORMAL)
 
-    def _record(self, truth: Sealed, touch: Touch) -> dict[str, np.ndarray]:
-        """One touch's dataset fields: pressed maps, then the gel and image (next noise)."""
+    def _record(self, truth: Sealed, touch: Touch, line: tuple[np.ndarray, np.ndarray]
+                ) -> dict[str, np.ndarray]:
+        """One touch's dataset fields: pressed maps, the gel and image (next noise), and where
+        its free approach began (``approach_start``)."""
         maps = stack_touches(truth.scene, truth.rays, [touch], self.sensor, self.contact)
         gel, rgb = render_touch(maps["height"][0], maps["press_depth"][0], self.sensor,
                                 self.config, self.calibration, truth.render_rng)
         out = {k: maps[k][0] for k in TOUCH_KEYS if k in maps}
-        out.update(gel=gel, rgb=rgb)
+        radius = 0.5 * min(self.sensor.width, self.sensor.height)
+        start = approach_start(truth.scene, line[0], line[1], touch.approach.hit, radius,
+                               touch.approach.start)
+        out.update(gel=gel, rgb=rgb, approach_start=start)
         return out
 
     # -- observations --------------------------------------------------------------------
@@ -230,7 +247,8 @@ class ActiveTouchEnv(gym.Env):
         arrays, with the no-contact frame (``TouchSet(**touches)`` makes the record's)."""
         if not self._touches:
             empty = TouchSet.empty(self.sensor.rows, self.sensor.cols)
-            out = {k: getattr(empty, k) for k in TOUCH_KEYS}
+            out = {k: getattr(empty, k) for k in TOUCH_KEYS if k != "approach_start"}
+            out["approach_start"] = np.zeros((0, 3))
         else:
             out = {k: np.stack([t[k] for t in self._touches]) for k in TOUCH_KEYS}
         return {**out, "no_contact": self._no_contact.copy()}

@@ -3,7 +3,7 @@
 Two files have the same digest for an object exactly when a reconstruction method would be
 handed the same data: the normalised mesh (ground truth), of every touch the tactile image,
 depth, normal and contact maps, pose, press depth and contact point, and the no-contact frame
-where the file has one (schema v2). Floating-point arrays are
+and the approach starts where the file has them. Floating-point arrays are
 rounded first (lengths to 2^-30 m, about 1 nm; unit normals to 2^-20) so that a last-bit
 difference that no method could notice does not count; images and masks are compared exactly.
 The digest of the first K touches is what ``tactbench eval`` records beside each result and
@@ -48,4 +48,6 @@ def object_digest(record: ObjectRecord, touches: int | None = None) -> str:
     _feed(h, "contact_point", quantize(t.contact_point, LENGTH_STEP))
     if t.no_contact is not None:
         _feed(h, "no_contact", t.no_contact)
+    if t.approach_start is not None:  # active touch's approach paths
+        _feed(h, "approach_start", quantize(t.approach_start, LENGTH_STEP))
     return h.hexdigest()[:DIGEST_CHARS]

@@ -25,6 +25,7 @@ from tactbench.dataset.schema import (
     NO_CONTACT_FIELD,
     NO_SEED,
     OBJECTS_GROUP,
+    OPTIONAL_TOUCH_FIELDS,
     RESERVED_ROOT_ATTRS,
     SCHEMA_VERSION,
     TOUCH_FIELDS,
@@ -110,7 +111,8 @@ def _layout_problem(group: h5py.Group) -> str | None:
 def _content_problem(group: h5py.Group) -> str | None:
     """Touch counts that disagree, or non-finite vertices or poses; None when all fit."""
     k = int(group.attrs["n_touches"])
-    lengths = {s.name: group[TOUCHES_GROUP][s.name].shape[0] for s in TOUCH_FIELDS}
+    lengths = {s.name: group[TOUCHES_GROUP][s.name].shape[0]
+               for s in TOUCH_FIELDS + OPTIONAL_TOUCH_FIELDS if s.name in group[TOUCHES_GROUP]}
     short = [n for n, v in lengths.items() if v != k]
     if short:
         return f"n_touches says {k} but {short[0]} holds {lengths[short[0]]} touches"
@@ -149,6 +151,7 @@ def read_object(group: h5py.Group, touches: int | None = None) -> ObjectRecord:
     k = int(a["n_touches"]) if touches is None else touches
     tg = group[TOUCHES_GROUP]
     arrays = {s.name: tg[s.name][:k] for s in TOUCH_FIELDS}
+    arrays.update({s.name: tg[s.name][:k] for s in OPTIONAL_TOUCH_FIELDS if s.name in tg})
     if NO_CONTACT_FIELD.name in group:  # schema v2
         arrays[NO_CONTACT_FIELD.name] = group[NO_CONTACT_FIELD.name][()]
     seed = int(a["seed"])

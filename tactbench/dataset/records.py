@@ -17,6 +17,7 @@ from tactbench.dataset.schema import (
     MESH_FIELDS,
     NO_CONTACT_FIELD,
     NO_SEED,
+    OPTIONAL_TOUCH_FIELDS,
     TOUCH_FIELDS,
     FieldSpec,
 )
@@ -100,10 +101,11 @@ class TouchSet:
     contact_area: np.ndarray
     contact_point: np.ndarray
     no_contact: np.ndarray | None = None
+    approach_start: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         dims: dict[str, int] = {}
-        for spec in TOUCH_FIELDS:
+        for spec in TOUCH_FIELDS + self.optional_fields():
             arr = _coerce("TouchSet", spec, getattr(self, spec.name), dims)
             object.__setattr__(self, spec.name, arr)
         if self.no_contact is not None:
@@ -113,6 +115,10 @@ class TouchSet:
 
     def __len__(self) -> int:
         return int(self.rgb.shape[0])
+
+    def optional_fields(self) -> tuple[FieldSpec, ...]:
+        """The optional per-touch fields this set carries (``OPTIONAL_TOUCH_FIELDS``)."""
+        return tuple(s for s in OPTIONAL_TOUCH_FIELDS if getattr(self, s.name) is not None)
 
     @property
     def image_shape(self) -> tuple[int, int]:
@@ -139,7 +145,8 @@ class TouchSet:
         """The first ``k`` touches (all of them when k >= len); k must be >= 0."""
         if k < 0:
             raise ValueError(f"head(k) needs k >= 0, got {k}")
-        return replace(self, **{s.name: getattr(self, s.name)[:k] for s in TOUCH_FIELDS})
+        return replace(self, **{s.name: getattr(self, s.name)[:k]
+                                for s in TOUCH_FIELDS + self.optional_fields()})
 
     @classmethod
     def empty(cls, rows: int, cols: int) -> TouchSet:

@@ -88,6 +88,17 @@ TOUCH_FIELDS: tuple[FieldSpec, ...] = (
 )
 TOUCH_FIELD_NAMES = tuple(f.name for f in TOUCH_FIELDS)
 
+# Optional per-touch arrays under /objects/<id>/touches, present when the touches carry them.
+# approach_start: where the sensor's straight approach to each touch began (world metres). The
+# tube the sensor's footprint swept from there along the line to the contact point was free of
+# the object up to APPROACH_CLEARANCE before the contact point. Active touch records it
+# (tactbench.active: the whole path from the workspace sphere when the simulator found it clear,
+# else the last standoff); `generate` does not.
+OPTIONAL_TOUCH_FIELDS: tuple[FieldSpec, ...] = (
+    _f("approach_start", np.float64, (3,), "m", "world", False),
+)
+APPROACH_CLEARANCE = 5e-3  # metres before the contact point where the free tube ends
+
 # /objects/<id>/no_contact (schema v2): the sensor's image with nothing touching it, as a real
 # sensor gives it and as learned perception needs it; one (H, W, 3) frame, no leading axis.
 NO_CONTACT_FIELD = _f("no_contact", np.uint8, ("H", "W", 3), "", "image", True)

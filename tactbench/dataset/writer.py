@@ -94,7 +94,7 @@ def write_object_group(parent: h5py.Group, record: ObjectRecord) -> h5py.Group:
     _put(mesh, MESH_FIELDS[0], record.vertices)
     _put(mesh, MESH_FIELDS[1], record.faces)
     touches = g.create_group(TOUCHES_GROUP)
-    for spec in TOUCH_FIELDS:
+    for spec in TOUCH_FIELDS + record.touches.optional_fields():
         _put(touches, spec, getattr(record.touches, spec.name))
     if record.touches.no_contact is not None:
         _put(g, NO_CONTACT_FIELD, record.touches.no_contact, stack=False)

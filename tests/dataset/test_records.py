@@ -12,7 +12,8 @@ from tactbench.dataset import ObjectRecord, TouchSet
 
 
 def _fields(ts: TouchSet) -> dict:
-    return {f.name: getattr(ts, f.name) for f in dataclasses.fields(ts)}
+    return {f.name: getattr(ts, f.name) for f in dataclasses.fields(ts)
+            if getattr(ts, f.name) is not None}
 
 
 def test_dtypes_and_coercion(make_record):

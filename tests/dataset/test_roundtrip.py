@@ -174,3 +174,24 @@ def test_parts_from_worker_processes(tmp_path, make_record, make_settings, same_
         assert ds.object_ids == list(reversed(ids))
         for oid in ids:
             same_record(ds.read(oid), make_record(oid))
+
+
+def test_approach_starts_round_trip_and_count_in_the_digest(tmp_path, make_record,
+                                                            make_settings):
+    from dataclasses import replace
+
+    from tactbench.dataset.digest import object_digest
+
+    rec = make_record("a", k=4)
+    starts = np.arange(12, dtype=np.float64).reshape(4, 3) * 0.01
+    active = replace(rec, touches=replace(rec.touches, approach_start=starts))
+    assert object_digest(active) != object_digest(rec)
+    path = _write(tmp_path / "d.h5", [active, make_record("b", k=2)], make_settings())
+    with open_dataset(path) as ds:
+        got = ds.read("a")
+        assert np.array_equal(got.touches.approach_start, starts)
+        assert np.array_equal(ds.read("a", 2).touches.approach_start, starts[:2])
+        assert ds.read("b").touches.approach_start is None  # optional: generate stores none
+        assert ds.stored_digest("a") == object_digest(active)
+    with pytest.raises(ValueError, match="approach_start"):
+        replace(rec.touches, approach_start=starts[:3])
