@@ -11,7 +11,8 @@ EMD of each policy, that of bowls and mugs, and the change against ``farthest``;
 the seconds it spent choosing per object (from the episode files), against the method's own
 reconstruction seconds. Issue 30's bar: ``uncertainty`` at least 15 % below ``farthest`` on
 mean EMD and 25 % on bowls and mugs; ``oracle`` is a ceiling that reads the ground truth.
-``--figure`` draws where each policy touched one bowl and one mug. Writes ``summary.json``.
+``--figure`` draws where each policy touched one bowl and one mug, and (``*_sections.png``) the
+section of the first method's reconstruction from each. Writes ``summary.json``.
 """
 
 from __future__ import annotations
@@ -171,6 +172,45 @@ def touch_figure(data: Path, res: Path, policies: list[str], touches: int, png: 
     print(f"figure: {png}")
 
 
+def section_figure(data: Path, res: Path, method: str, policies: list[str], touches: int,
+                   png: Path) -> None:
+    """The section z = 0 of the true surface (grey) and of ``method``'s reconstruction (red)
+    from each policy's touches, for the first bowl and the first mug."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import trimesh
+
+    with open_dataset(data) as ds:
+        ids = [next(i for i in ds.object_ids if i.startswith(c)) for c in CAVITIES]
+        truth = {i: ds.read(i, 0) for i in ids}
+    fig, axes = plt.subplots(len(ids), len(policies), figsize=(3 * len(policies), 3 * len(ids)),
+                             squeeze=False)
+    for row, oid in enumerate(ids):
+        rec = truth[oid]
+        for col, p in enumerate(policies):
+            ax, title = axes[row][col], f"{oid}: {method}+{p}"
+            meshes = [(trimesh.Trimesh(rec.vertices, rec.faces), "0.6")]
+            ply = res / f"{method}+{p}" / f"t{touches}" / f"{oid}.ply"
+            if ply.exists():
+                got = trimesh.load(ply, process=False)
+                got.apply_scale(1 / rec.scale)
+                meshes.append((got, "tab:red"))
+                emd = json.loads(ply.with_suffix(".json").read_text())["metrics"]["emd"]
+                title += f"\nEMD {emd:.4f}"
+            for mesh, colour in meshes:
+                cut = mesh.section(plane_origin=[0, 0, 0], plane_normal=[0, 0, 1])
+                for loop in (cut.discrete if cut is not None else []):
+                    ax.plot(loop[:, 0], loop[:, 1], c=colour, lw=0.9)
+            ax.set_title(title, fontsize=9)
+            ax.set_aspect("equal")
+            ax.axis("off")
+    fig.suptitle(f"section z = 0: truth (grey) and {method} (red)", fontsize=10)
+    fig.savefig(png, dpi=110, bbox_inches="tight")
+    print(f"figure: {png}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=Path("active"))
@@ -196,6 +236,8 @@ def main() -> None:
         print_summary(spec, summary[name])
         if args.figure and name == "bench-v1":
             touch_figure(args.out / f"{name}.h5", res, policies, args.touches, args.figure)
+            section_figure(args.out / f"{name}.h5", res, methods[0], policies, args.touches,
+                           args.figure.with_name(args.figure.stem + "_sections.png"))
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
 
 
