@@ -21,7 +21,7 @@ from torch import Tensor
 
 from reconstruct.observations import TactileObservations
 from reconstruct.stage1.config import SamplerConfig
-from tactbench.dataset.schema import APPROACH_CLEARANCE
+from tactbench.dataset import APPROACH_CLEARANCE
 from tactbench.errors import TactbenchError
 
 

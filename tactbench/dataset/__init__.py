@@ -6,6 +6,7 @@ See docs/dataset.md for the file layout, units and frames.
 from tactbench.dataset.reader import Dataset, open_dataset
 from tactbench.dataset.records import ObjectRecord, TouchSet
 from tactbench.dataset.schema import (
+    APPROACH_CLEARANCE,
     FORMAT_NAME,
     MESH_FIELDS,
     SCHEMA_VERSION,
@@ -17,6 +18,7 @@ from tactbench.dataset.splits import press_objects
 from tactbench.dataset.writer import DatasetWriter, ordered_ids, write_part
 
 __all__ = [
+    "APPROACH_CLEARANCE",
     "FORMAT_NAME",
     "MESH_FIELDS",
     "SCHEMA_VERSION",

@@ -23,7 +23,8 @@ REFERENCE = Path(__file__).resolve().parents[2] / "benchmarks" / "reference" / "
 
 
 def test_ci_sets_match_the_committed_digests(tmp_path: Path):
-    digests = json.loads(REFERENCE.read_text())["digests"]
+    digests = {k: v for k, v in json.loads(REFERENCE.read_text())["digests"].items()
+               if "+" not in k}  # "id+policy": touches an active-touch policy chose
     touches = int(json.loads(REFERENCE.read_text())["touches"])
     config = GenerateConfig()
     config = replace(config, contact=replace(config.contact, touches=40))

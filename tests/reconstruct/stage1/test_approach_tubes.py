@@ -10,7 +10,7 @@ from sphere_scene import CENTRE, R
 
 from reconstruct.stage1 import SamplerConfig
 from reconstruct.stage1.sampler import TactileData, approach_tubes
-from tactbench.dataset.schema import APPROACH_CLEARANCE
+from tactbench.dataset import APPROACH_CLEARANCE
 
 
 def _with_paths(obs, length: float):
