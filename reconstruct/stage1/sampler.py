@@ -58,8 +58,8 @@ class TactileData:
     t_obs (N,): range along the ray; touch, pixel (N,) long: touch and flat pixel index.
     centres (K,3), rot (K,3,3): world camera centres and rotations; pix_dirs (P,3) unit
     camera-frame pixel directions; free_lo (P,) and free_hi (K,P): free segment of every ray;
-    tube_start, tube_end (T,3) and tube_radius: the approach tubes (None: the touches carry no
-    approach starts).
+    tube_start, tube_end (T,3) and tube_radius: the approach tubes' near and far ends and
+    radius (None: the touches carry no approach starts).
     """
 
     points: Tensor
@@ -185,8 +185,9 @@ class TactileData:
 
 def approach_tubes(obs: TactileObservations, reach: float = 1.5
                    ) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """The free tubes of the touches' approaches: start (T,3), end (T,3) world metres and the
-    radius (half the sensor's shorter side), or None when the touches carry no approach starts.
+    """The free tubes of the touches' approaches: their near ends (T,3) and far ends (T,3),
+    world metres, and the radius (half the sensor's shorter side); None when the touches carry
+    no approach starts.
 
     Each runs from the touch's ``approach_start`` to ``APPROACH_CLEARANCE`` before its contact
     point, cut to ``reach`` times the contact points' bounding sphere (where the field is);
