@@ -132,22 +132,29 @@ def cavity_touches(rec, touches, depth: float = 0.02) -> np.ndarray:
     return inside_hull | np.isfinite(hits.t)
 
 
-def touch_figure(data: Path, res: Path, policies: list[str], touches: int, png: Path) -> None:
-    """Where each policy touched the first bowl and the first mug, front view over the
-    object's section: touches inside a cavity red, outside blue, with their count."""
+def _panels(data: Path, columns: int) -> tuple:
+    """A figure of one row per cavity category (its first object) and ``columns`` columns,
+    and those objects' records by id."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import trimesh
 
     with open_dataset(data) as ds:
         ids = [next(i for i in ds.object_ids if i.startswith(c)) for c in CAVITIES]
         truth = {i: ds.read(i, 0) for i in ids}
-    fig, axes = plt.subplots(len(ids), len(policies), figsize=(3 * len(policies), 3 * len(ids)),
+    fig, axes = plt.subplots(len(ids), columns, figsize=(3 * columns, 3 * len(ids)),
                              squeeze=False)
-    for row, oid in enumerate(ids):
-        rec = truth[oid]
+    return fig, axes, truth
+
+
+def touch_figure(data: Path, res: Path, policies: list[str], touches: int, png: Path) -> None:
+    """Where each policy touched the first bowl and the first mug, front view over the
+    object's section: touches inside a cavity red, outside blue, with their count."""
+    import trimesh
+
+    fig, axes, truth = _panels(data, len(policies))
+    for row, (oid, rec) in enumerate(truth.items()):
         section = trimesh.Trimesh(rec.vertices, rec.faces).section(
             plane_origin=[0, 0, 0], plane_normal=[0, 0, 1])
         for col, p in enumerate(policies):
@@ -176,19 +183,10 @@ def section_figure(data: Path, res: Path, method: str, policies: list[str], touc
                    png: Path) -> None:
     """The section z = 0 of the true surface (grey) and of ``method``'s reconstruction (red)
     from each policy's touches, for the first bowl and the first mug."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import trimesh
 
-    with open_dataset(data) as ds:
-        ids = [next(i for i in ds.object_ids if i.startswith(c)) for c in CAVITIES]
-        truth = {i: ds.read(i, 0) for i in ids}
-    fig, axes = plt.subplots(len(ids), len(policies), figsize=(3 * len(policies), 3 * len(ids)),
-                             squeeze=False)
-    for row, oid in enumerate(ids):
-        rec = truth[oid]
+    fig, axes, truth = _panels(data, len(policies))
+    for row, (oid, rec) in enumerate(truth.items()):
         for col, p in enumerate(policies):
             ax, title = axes[row][col], f"{oid}: {method}+{p}"
             meshes = [(trimesh.Trimesh(rec.vertices, rec.faces), "0.6")]
