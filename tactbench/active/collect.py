@@ -17,7 +17,7 @@ from typing import Any
 
 from tactbench.active.env import ActiveTouchEnv
 from tactbench.active.objects import ActiveObject
-from tactbench.active.policy import load_policy, run_episode
+from tactbench.active.policy import load_policy, policy_class, run_episode
 from tactbench.dataset import DatasetWriter, ObjectRecord, open_dataset
 from tactbench.dataset.schema import RESERVED_ROOT_ATTRS
 from tactbench.errors import TactbenchError
@@ -72,7 +72,7 @@ def collect_touches(data: str | Path, policy: str, touches: int, out: Path, seed
     (resumable); returns the episode facts by object id (this run's and earlier ones')."""
     from tqdm import tqdm
 
-    load_policy(policy, truth=object())  # an unknown or broken policy stops here
+    policy_class(policy)  # an unknown or broken policy stops here
     with open_dataset(data) as ds:
         attrs = {k: v for k, v in ds.attrs.items()
                  if k not in ("created", "tactbench_version", *RESERVED_ROOT_ATTRS)}

@@ -59,17 +59,22 @@ def installed_policies() -> dict[str, EntryPoint]:
     return {ep.name: ep for ep in sorted(entry_points(group=GROUP), key=lambda e: e.name)}
 
 
-def load_policy(name: str, truth: Any = None) -> Policy:
-    """A fresh instance of policy ``name``; ``truth`` (the world-frame mesh) goes only to a
-    policy that declares ``needs_truth`` (a ceiling)."""
+def policy_class(name: str) -> type:
+    """The class registered as policy ``name``; one clear line when it is unknown or broken."""
     eps = installed_policies()
     if name not in eps:
         raise TactbenchError(f"unknown policy {name!r}; installed: {', '.join(eps) or 'none'} "
                              "(entry-point group tactbench.policies)")
     try:
-        cls = eps[name].load()
+        return eps[name].load()
     except Exception as exc:  # a broken plugin is the user's environment problem
         raise TactbenchError(f"policy {name} cannot be loaded: {short_reason(exc)}") from None
+
+
+def load_policy(name: str, truth: Any = None) -> Policy:
+    """A fresh instance of policy ``name``; ``truth`` (the world-frame mesh) goes only to a
+    policy that declares ``needs_truth`` (a ceiling)."""
+    cls = policy_class(name)
     if getattr(cls, "needs_truth", False):
         if truth is None:
             raise TactbenchError(f"policy {name} is a ceiling that reads the ground truth; the "
