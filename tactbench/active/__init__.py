@@ -12,7 +12,6 @@ import gymnasium
 
 from tactbench.active.env import ENV_ID, ActiveTouchEnv
 from tactbench.active.policy import (
-    DEFAULT_POLICY,
     Episode,
     Policy,
     Step,
@@ -25,5 +24,5 @@ from tactbench.active.truth import GroundTruthAccess
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="tactbench.active.env:ActiveTouchEnv")
 
-__all__ = ["DEFAULT_POLICY", "ENV_ID", "ActiveTouchEnv", "Episode", "GroundTruthAccess",
+__all__ = ["ENV_ID", "ActiveTouchEnv", "Episode", "GroundTruthAccess",
            "Policy", "Step", "installed_policies", "load_policy", "run_episode"]

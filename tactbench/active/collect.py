@@ -77,7 +77,6 @@ def collect_touches(data: str | Path, policy: str, touches: int, out: Path, seed
         attrs = {k: v for k, v in ds.attrs.items()
                  if k not in ("created", "tactbench_version", *RESERVED_ROOT_ATTRS)}
         ids = [i for i in ds.object_ids if not objects or i in objects]
-        records = {i: ds.read(i, 0) for i in ids}
     if "generator" not in attrs:
         raise TactbenchError(f"{data} has no generate settings (it was not made by `tactbench "
                              "generate`); active touch needs them to simulate new touches")
@@ -89,9 +88,10 @@ def collect_touches(data: str | Path, policy: str, touches: int, out: Path, seed
         facts = json.loads(facts_path.read_text(encoding="utf-8"))
     with DatasetWriter(out, attrs, order=ids) as writer:
         todo = [i for i in ids if i not in writer.done_ids()]
-        tasks = [EpisodeTask(_active_object(records[i]), float(records[i].scale),
-                             attrs["generator"], policy, int(touches), int(seed), perception)
-                 for i in todo]
+        with open_dataset(data) as ds:  # the meshes of the objects still to touch
+            records = [ds.read(i, 0) for i in todo]
+        tasks = [EpisodeTask(ActiveObject.from_record(r), float(r.scale), attrs["generator"],
+                             policy, int(touches), int(seed), perception) for r in records]
         bar = tqdm(total=len(tasks), desc=f"touch ({policy})", unit="object",
                    disable=not show_progress)
 
@@ -107,8 +107,3 @@ def collect_touches(data: str | Path, policy: str, touches: int, out: Path, seed
         run_tasks(play, tasks, executor or ExecutorConfig(), on_result)
         bar.close()
     return facts
-
-
-def _active_object(r: ObjectRecord) -> ActiveObject:
-    return ActiveObject(r.object_id, r.category, r.prompt, r.source, r.seed, r.up, r.vertices,
-                        r.faces, tuple(r.warnings))

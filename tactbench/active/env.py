@@ -50,6 +50,7 @@ from tactbench.contact.press import sensor_rays
 from tactbench.contact.raycast import Scene
 from tactbench.contact.touch import Touch, candidate_set, evaluate_candidate, stack_touches
 from tactbench.dataset import TouchSet
+from tactbench.dataset.schema import OPTIONAL_TOUCH_FIELDS, TOUCH_FIELD_NAMES
 from tactbench.errors import TactbenchError
 from tactbench.pipeline import GenerateConfig, render_touch, sensor_contact
 from tactbench.seeding import object_seed
@@ -60,8 +61,19 @@ from tactbench.sensor.presets import get_sensor
 ENV_ID = "tactbench/ActiveTouch-v0"
 PERCEPTIONS = ("oracle", "image")
 ACTIONS = ("discrete", "continuous")
-TOUCH_KEYS = ("rgb", "height", "gel", "depth", "normal", "mask", "pose", "press_depth",
-              "contact_area", "contact_point", "approach_start")
+TOUCH_KEYS = TOUCH_FIELD_NAMES + tuple(f.name for f in OPTIONAL_TOUCH_FIELDS)
+
+
+def line_approach(scene: Scene, start: np.ndarray, move: np.ndarray) -> Approach | None:
+    """The approach of a sensor moving from ``start`` along the unit ``move`` (world): the
+    first surface it meets (None: it meets none); radial when the line runs through the
+    object's centre (the origin), as ``generate``'s radial approaches do."""
+    hits = scene.cast(start[None], move[None])
+    if not (hits.surface[0] and np.isfinite(hits.t[0])):
+        return None
+    through_centre = np.linalg.norm(np.cross(start, move)) < 1e-9 * max(
+        float(np.linalg.norm(start)), 1e-12)
+    return Approach(-move, start, start + hits.t[0] * move, RADIAL if through_centre else NORMAL)
 
 
 def candidate_lines(approaches: list[Approach | None], points: np.ndarray, radius: float,
@@ -202,30 +214,22 @@ class ActiveTouchEnv(gym.Env):
             result = evaluate_candidate(truth.scene, truth.rays, cands.approaches[i],
                                         float(cands.depths[i]), self.sensor, self.contact, i)
             return i, result, (line[:3] * self.config.scale, line[3:])
-        action = np.asarray(action, dtype=np.float64)
-        approach = self._line_approach(truth.scene, action)
-        result = evaluate_candidate(truth.scene, truth.rays, approach,
+        start, move = self._action_line(np.asarray(action, dtype=np.float64))
+        result = evaluate_candidate(truth.scene, truth.rays,
+                                    line_approach(truth.scene, start, move),
                                     float(self.contact.press_depth), self.sensor,
                                     self.contact, -1)
-        move = action[3:] / np.linalg.norm(action[3:])
-        return -1, result, (action[:3] * self.config.scale, move)
+        return -1, result, (start, move)
 
-    def _line_approach(self, scene: Scene, action: np.ndarray) -> Approach | None:
-        """The approach of a continuous request: the first surface hit along its line."""
+    def _action_line(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A continuous action's world start point and unit direction of motion."""
         if action.shape != (6,) or not np.isfinite(action).all():
             raise TactbenchError(f"a continuous action is 6 finite numbers (start, direction), "
                                  f"got shape {action.shape}")
         length = float(np.linalg.norm(action[3:]))
         if length < 1e-9:
             raise TactbenchError("the action's direction is zero; give a direction of motion")
-        start, move = action[:3] * self.config.scale, action[3:] / length
-        hits = scene.cast(start[None], move[None])
-        if not (hits.surface[0] and np.isfinite(hits.t[0])):
-            return None
-        through_centre = np.linalg.norm(np.cross(start, move)) < 1e-9 * max(
-            float(np.linalg.norm(start)), 1e-12)
-        return Approach(-move, start, start + hits.t[0] * move,
-                        RADIAL if through_centre else NORMAL)
+        return action[:3] * self.config.scale, action[3:] / length
 
     def _record(self, truth: Sealed, touch: Touch, line: tuple[np.ndarray, np.ndarray]
                 ) -> dict[str, np.ndarray]:

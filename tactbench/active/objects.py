@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from tactbench.dataset import ObjectRecord
 from tactbench.errors import TactbenchError
 
 
@@ -35,6 +36,12 @@ class ActiveObject:
     vertices: np.ndarray
     faces: np.ndarray
     warnings: tuple[str, ...] = ()
+
+    @classmethod
+    def from_record(cls, r: ObjectRecord) -> ActiveObject:
+        """The object of a dataset record (its mesh and description; not its touches)."""
+        return cls(r.object_id, r.category, r.prompt, r.source, r.seed, r.up, r.vertices,
+                   r.faces, tuple(r.warnings))
 
     def mesh(self, scale: float) -> trimesh.Trimesh:
         """The mesh in the world frame (metres): normalised vertices x ``scale``."""
@@ -91,9 +98,7 @@ class ObjectSource:
         from tactbench.dataset import open_dataset
 
         with open_dataset(self.data) as ds:
-            r = ds.read(object_id, 0)
-        return ActiveObject(r.object_id, r.category, r.prompt, r.source, r.seed, r.up,
-                            r.vertices, r.faces, tuple(r.warnings))
+            return ActiveObject.from_record(ds.read(object_id, 0))
 
     def _from_spec(self, object_id: str) -> ActiveObject:
         from tactbench.shapes import load_object_mesh

@@ -31,7 +31,6 @@ from tactbench.errors import TactbenchError, short_reason
 from tactbench.seeding import object_seed
 
 GROUP = "tactbench.policies"
-DEFAULT_POLICY = "farthest"
 
 
 @dataclass(frozen=True)

@@ -203,13 +203,11 @@ def _plan(args: argparse.Namespace, methods: list[str], touches: list[int | None
             raise TactbenchError("--touches-out is for --policy; add e.g. --policy uncertainty")
         return plan(args.data, touches)
     from tactbench.active.collect import collect_touches
-    from tactbench.dataset import open_dataset
 
     if None in touches:
         raise TactbenchError("--policy needs a number of touches (e.g. --touches 20), not 'all'")
-    plan(args.data, touches)  # every check of the source and the methods before any touch
-    with open_dataset(args.data) as ds:
-        fingerprint = runner.dataset_fingerprint(ds.attrs)
+    # every check of the source and the methods before any touch
+    fingerprint = plan(args.data, touches)[2]["fingerprint"]
     all_jobs, todo, info = [], [], {"short_touches": []}
     for t in touches:
         data = out / "touches" / f"{args.policy}-t{t}.h5"

@@ -41,12 +41,12 @@ class UncertaintyPolicy:
             return []
         if not history:
             return [self.first][:n]
-        seen = touched_points(history, self.sensor, self.scale)
         n_valid = sum(s.rejected is None for s in history)
         if n_valid < self.warmup:
             landing = self.lines[:, :3]
             seen = landing[[s.candidate for s in history]]
         else:
+            seen = touched_points(history, self.sensor, self.scale)
             landing = hull_landings(seen, self.lines)
         dist = cKDTree(seen).query(landing)[0]
         picks: list[int] = []
