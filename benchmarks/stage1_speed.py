@@ -107,10 +107,10 @@ def main() -> int:
             print(f"prior   + {guidance.views.count} views {guidance.views.size}x"
                   f"{guidance.views.size} + SDS (embedded prior): {statistics.median(t):.3f} "
                   f"s/step (min {min(t):.3f}, {len(t)} steps)")
-    if "object" in cases:
-        time_tactile_only(obs, rec.prompt)
-    if "touchanything" in cases:
-        time_touchanything(obs, rec.prompt, args.prior_weights)
+        if "object" in cases:
+            time_tactile_only(obs, rec.prompt)
+        if "touchanything" in cases:
+            time_touchanything(obs, rec.prompt, args.prior_weights)
     return 0
 
 

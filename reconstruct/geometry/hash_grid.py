@@ -18,10 +18,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812 - the usual alias
 from torch import Tensor, nn
+from torch.autograd.function import once_differentiable
 
+from reconstruct.geometry import hash_kernels
 from tactbench.errors import TactbenchError, named
 
 PRIMES = (1, 2654435761, 805459861)
@@ -138,6 +141,31 @@ class _Lookup(torch.autograd.Function):
         return g_table, None, g_w
 
 
+class _CompiledLookup(torch.autograd.Function):
+    """The encoding of float32 points that need no gradient, by the compiled kernels of
+    :mod:`reconstruct.geometry.hash_kernels` (the torch path's bits; table gradient only)."""
+
+    @staticmethod
+    def forward(ctx, table: Tensor, x: Tensor, levels: tuple, active: int) -> Tensor:
+        x = x.detach().contiguous()
+        out = torch.zeros(x.shape[0], len(levels[0]) * table.shape[1])
+        hash_kernels.encode(x.numpy(), *levels, active, table.detach().numpy(), out.numpy())
+        ctx.save_for_backward(x)
+        ctx.levels, ctx.active, ctx.table_shape = levels, active, table.shape
+        return out
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad: Tensor) -> tuple[Tensor | None, None, None, None]:
+        if not ctx.needs_input_grad[0]:
+            return None, None, None, None
+        (x,) = ctx.saved_tensors
+        g_table = torch.zeros(ctx.table_shape)
+        hash_kernels.scatter_grad(x.numpy(), *ctx.levels, ctx.active,
+                                  grad.contiguous().numpy(), g_table.numpy())
+        return g_table, None, None, None
+
+
 class HashEncoding(nn.Module):
     """Multi-resolution hash encoding: (N, 3) points in [0, 1]^3 -> (N, levels * features).
 
@@ -167,6 +195,9 @@ class HashEncoding(nn.Module):
         gen = torch.Generator().manual_seed(int(seed))
         table = torch.empty(total, cfg.features).uniform_(-1e-4, 1e-4, generator=gen)
         self.table = nn.Parameter(table)
+        # per-level arrays of the compiled path: resolution, dense, hash mask, first row
+        self._levels = (np.array(res, np.int64), np.array(dense, np.bool_),
+                        np.array(sizes, np.int64) - 1, np.array(offsets, np.int64))
         self._active = cfg.active_levels(0)  # as at step 0; set_step / set_active change it
 
     # -- progressive unlocking -------------------------------------------------------------
@@ -238,6 +269,8 @@ class HashEncoding(nn.Module):
         n = x.shape[0]
         x = x.to(self.table.dtype).clamp(0.0, 1.0)
         na = self._active
+        if x.dtype == torch.float32 and not x.requires_grad:
+            return _CompiledLookup.apply(self.table, x, self._levels, na)
         idx_w = [self._level_index_weight(x, lvl) for lvl in range(na)]
         idx = torch.stack([iw[0] for iw in idx_w]).permute(2, 0, 1)  # (N, na, 8)
         w = torch.stack([iw[1] for iw in idx_w]).permute(2, 0, 1)  # (N, na, 8)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -111,7 +112,7 @@ def parse_ablation(specs: list[str]) -> dict[str, list[str]]:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from tactbench.eval import registry, report, runner, tables
+    from tactbench.eval import progress, registry, report, runner, tables
     from tactbench.eval.metrics import MetricConfig
 
     executor = ExecutorConfig(args.executor, args.jobs, args.address)
@@ -146,14 +147,18 @@ def cmd_eval(args: argparse.Namespace) -> int:
     log(f"eval: {len(all_jobs)} jobs, {len(all_jobs) - len(todo)} already done, "
         f"{len(todo)} to run with --jobs {args.jobs}"
         + (f" on Ray ({args.address or 'local'})" if args.executor == "ray" else ""))
-    count = [0]
+    finished: list[tuple[str, float]] = []
+    waiting = Counter(job.method for job in todo)
 
     def on_done(job: Any, res: dict) -> None:
-        count[0] += 1
+        finished.append((job.method, sum(res["runtime_s"].values())))
+        waiting[job.method] -= 1
+        left = progress.seconds_left(finished, waiting.elements(), args.jobs)
         what = (f"EMD {res['metrics']['emd']:.4f}" if res["status"] == "ok"
                 else f"FAILED: {res['failure']}")
-        log(f"[{count[0]}/{len(todo)}] {job.label} t{runner.touches_label(job.touches)} "
-            f"{job.object_id}: {what} ({res['runtime_s']['reconstruct']:.1f} s)")
+        log(f"[{len(finished)}/{len(todo)}] {job.label} t{runner.touches_label(job.touches)} "
+            f"{job.object_id}: {what} ({res['runtime_s']['reconstruct']:.1f} s)"
+            + (f", about {progress.format_duration(left)} left" if sum(waiting.values()) else ""))
 
     try:
         runner.execute(todo, executor, on_done)

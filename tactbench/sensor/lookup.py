@@ -13,8 +13,11 @@ it that needs only ``+ - * /`` (exactly rounded everywhere):
 and the bin is the number of bin edges, mapped the same way, at or below the value (floor
 semantics; edges on the axes and at 45 degrees are exact). A table of ``CELLS`` uniform cells
 over each coordinate gives the edges below a cell and the next edge, so the bin costs two
-gathers and a comparison. The kernel then evaluates ``w[i, j] . [x^2, y^2, xy, x, y, 1]`` in
-float32 with separate multiplies and adds (numba does not fuse them) in one pass per pixel.
+gathers and a comparison. The kernels then evaluate ``w[i, j] . [x^2, y^2, xy, x, y, 1]`` in
+float32 with separate multiplies and adds (numba does not fuse them), a row at a time: the
+slopes of a row first (a loop the compiler puts on SIMD lanes), then the bins and the
+polynomial of its sloped pixels. :func:`render_lookup` makes the whole image (background,
+camera noise, change, rounding to uint8) in that one pass.
 """
 
 from __future__ import annotations
@@ -76,6 +79,58 @@ def _bin(value, lo, scale, below, edge):  # pragma: no cover - compiled
     return below[cell] + (1 if value >= edge[cell] else 0)
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _slopes(up, mid, dn, t, u, p):  # pragma: no cover - compiled
+    """|grad| ``t``, ``u = t / (1 + t)`` and the diamond angle ``p`` of one row's pixels from
+    rows ``up`` (r + 1), ``dn`` (r - 1) and ``mid`` (r, one more pixel on each side). A loop
+    without branches, so it runs on SIMD lanes; flat pixels get p = NaN, never read."""
+    half, one, two = np.float32(0.5), np.float32(1.0), np.float32(2.0)
+    for c in range(t.shape[0]):
+        gy = (up[c] - dn[c]) * half
+        gx = (mid[c + 2] - mid[c]) * half
+        tc = np.sqrt(gx * gx + gy * gy)
+        t[c] = tc
+        u[c] = tc / (one + tc)
+        q = gy / (abs(gx) + abs(gy))
+        p[c] = q if gx >= 0 else np.copysign(two, gy) - q  # -0.0: -pi, as atan2
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _row_change(h_px, r, c0, c1, coeffs, bins, tables, flat_slope, ramp_tan, ramp_scale,
+                t, u, p, chg, active):  # pragma: no cover - compiled
+    """Colour change of row ``r``, columns c0..c1, into ``chg`` (cols, 3); ``active[c]`` says
+    whether pixel c has one (|grad| > flat_slope). t, u, p: (cols,) float32 scratch."""
+    mag_below, mag_edge, dir_below, dir_edge = tables
+    n_cells = np.float32(mag_below.shape[0])
+    rows, cols = h_px.shape
+    one, third = np.float32(1.0), np.float32(1 / 3)
+    rr = min(max(r, 1), rows - 2)  # border pixels copy their inner neighbour's gradient
+    a0, a1 = max(c0, 1), min(c1, cols - 1)
+    _slopes(h_px[rr + 1, a0:a1], h_px[rr, a0 - 1:a1 + 1], h_px[rr - 1, a0:a1],
+            t[a0:a1], u[a0:a1], p[a0:a1])
+    for c, inner in ((0, 1), (cols - 1, cols - 2)):
+        if c0 <= c < c1:
+            t[c], u[c], p[c] = t[inner], u[inner], p[inner]
+    y = np.float32(r)
+    for c in range(c0, c1):
+        tc = t[c]
+        active[c] = tc > flat_slope
+        if not active[c]:
+            continue
+        i = _bin(u[c], np.float32(0.0), n_cells, mag_below, mag_edge)
+        j = _bin(p[c], np.float32(-2.0), n_cells / np.float32(4.0), dir_below, dir_edge)
+        k = min(i, bins - 1) * bins + min(j, bins - 1)
+        w = one
+        if ramp_scale > 0:
+            tcl = min(tc, ramp_tan)
+            w = min(one, (tcl - tcl * tcl * tcl * third) * ramp_scale)
+        x = np.float32(c)
+        for ch in range(3):
+            chg[c, ch] = ((coeffs[k, ch, 0] * x + coeffs[k, ch, 2] * y + coeffs[k, ch, 3]) * x
+                          + (coeffs[k, ch, 1] * y + coeffs[k, ch, 4]) * y
+                          + coeffs[k, ch, 5]) * w
+
+
 @njit(cache=True, nogil=True)
 def add_lookup_change(h_px, box, coeffs, bins, tables, flat_slope, ramp_tan, ramp_scale,
                       image):  # pragma: no cover - compiled
@@ -88,32 +143,52 @@ def add_lookup_change(h_px, box, coeffs, bins, tables, flat_slope, ramp_tan, ram
     min(1, arctan(min(t, ramp_tan)) * ramp_scale) (arctan by its cubic Taylor term, exact to
     1e-10 below ramp_tan), else by 1.
     """
-    mag_below, mag_edge, dir_below, dir_edge = tables
-    n_cells = np.float32(mag_below.shape[0])
-    rows, cols = h_px.shape
-    half, one, two, third = np.float32(0.5), np.float32(1.0), np.float32(2.0), np.float32(1 / 3)
+    cols = h_px.shape[1]
+    t, u, p = np.empty(cols, np.float32), np.empty(cols, np.float32), np.empty(cols, np.float32)
+    chg = np.empty((cols, 3), np.float32)
+    active = np.zeros(cols, np.bool_)
     for r in range(box[0], box[1]):
-        rr = min(max(r, 1), rows - 2)
-        y = np.float32(r)
+        _row_change(h_px, r, box[2], box[3], coeffs, bins, tables, flat_slope, ramp_tan,
+                    ramp_scale, t, u, p, chg, active)
         for c in range(box[2], box[3]):
-            cc = min(max(c, 1), cols - 2)
-            gy = (h_px[rr + 1, cc] - h_px[rr - 1, cc]) * half
-            gx = (h_px[rr, cc + 1] - h_px[rr, cc - 1]) * half
-            t = np.sqrt(gx * gx + gy * gy)
-            if not t > flat_slope:
-                continue
-            i = _bin(t / (one + t), np.float32(0.0), n_cells, mag_below, mag_edge)
-            q = gy / (abs(gx) + abs(gy))
-            p = q if gx >= 0 else np.float32(math.copysign(two, gy)) - q  # -0.0: -pi, as atan2
-            j = _bin(p, -two, n_cells / np.float32(4.0), dir_below, dir_edge)
-            k = min(i, bins - 1) * bins + min(j, bins - 1)
-            w = one
-            if ramp_scale > 0:
-                tc = min(t, ramp_tan)
-                w = min(one, (tc - tc * tc * tc * third) * ramp_scale)
-            x = np.float32(c)
-            for ch in range(3):
-                image[r, c, ch] += ((coeffs[k, ch, 0] * x + coeffs[k, ch, 2] * y
-                                     + coeffs[k, ch, 3]) * x
-                                    + (coeffs[k, ch, 1] * y + coeffs[k, ch, 4]) * y
-                                    + coeffs[k, ch, 5]) * w
+            if active[c]:
+                for ch in range(3):
+                    image[r, c, ch] += chg[c, ch]
+
+
+@njit(cache=True, nogil=True)
+def render_lookup(h_px, box, coeffs, bins, tables, flat_slope, ramp_tan, ramp_scale,
+                  background, noise_words, quantiles, noise_std, out):  # pragma: no cover
+    """The whole image in one pass: ``out`` (H, W, 3) uint8 = round(clip(background + noise +
+    change, 0, 255)), round half to even as ``cv2.convertScaleAbs``.
+
+    The noise of element e (C order) is ``quantiles[noise_words[e]] * noise_std`` (no noise
+    when ``noise_words`` is empty); the change is :func:`add_lookup_change`'s. The same
+    floating-point operations in the same order as adding those arrays one after the other.
+    """
+    rows, cols = h_px.shape
+    n = cols * 3
+    t, u, p = np.empty(cols, np.float32), np.empty(cols, np.float32), np.empty(cols, np.float32)
+    chg = np.empty((cols, 3), np.float32)
+    active = np.zeros(cols, np.bool_)
+    value = np.empty(n, np.float32)
+    zero, top = np.float32(0.0), np.float32(255.0)
+    flat_background, flat_out = background.reshape(rows, n), out.reshape(rows, n)
+    for r in range(rows):
+        bg = flat_background[r]
+        if noise_words.shape[0]:
+            words = noise_words[r * n:(r + 1) * n]
+            for e in range(n):
+                value[e] = quantiles[words[e]] * noise_std + bg[e]
+        else:
+            value[:] = bg
+        if box[0] <= r < box[1]:
+            _row_change(h_px, r, box[2], box[3], coeffs, bins, tables, flat_slope, ramp_tan,
+                        ramp_scale, t, u, p, chg, active)
+            for c in range(box[2], box[3]):
+                if active[c]:
+                    for ch in range(3):
+                        value[c * 3 + ch] += chg[c, ch]
+        row = flat_out[r]
+        for e in range(n):
+            row[e] = np.uint8(np.rint(min(max(value[e], zero), top)))

@@ -11,9 +11,9 @@ clipped to ``[0, bins - 1]``. The image is ``background + w[i, j] . [x^2, y^2, x
 plus Gaussian noise. Departures from Taxim (both switchable in :class:`OpticsConfig`): pixels
 with |grad| <= ``flat_slope`` keep the background (Taxim evaluates bin (0, (bins - 1) // 2)
 on flat gel), and first-bin changes fade linearly to 0 at zero slope (``ramp_first_bin``).
-Only the bounding box of the non-zero heights is processed, by one compiled pass
-(``tactbench.sensor.lookup``) that finds the bins without ``arctan`` so that every CPU gives the
-same image.
+Only the bounding box of the non-zero heights is processed, by compiled passes
+(``tactbench.sensor.lookup``) that find the bins without ``arctan`` so that every CPU gives the
+same image; without shadows one pass makes the whole uint8 image, noise included.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from scipy.special import ndtri
 from tactbench.errors import TactbenchError
 from tactbench.sensor.calibration import CalibrationTable
 from tactbench.sensor.deformation import nonzero_box
-from tactbench.sensor.lookup import add_lookup_change, bin_tables
+from tactbench.sensor.lookup import add_lookup_change, bin_tables, render_lookup
 from tactbench.sensor.presets import SensorSpec
 from tactbench.sensor.shadow_table import shadowed_image
 
@@ -83,25 +83,27 @@ def angle_bins(mag: np.ndarray, direction: np.ndarray,
     return np.clip(i, 0, bins - 1), np.clip(j, 0, bins - 1)
 
 
-def _add_change(image: np.ndarray, h_px: np.ndarray, calib: CalibrationTable,
-                flat_slope: float, ramp_first_bin: bool) -> None:
-    """Add the lookup colour change of height map ``h_px`` (pixel units) to ``image`` in place."""
+def _lookup_args(h_px: np.ndarray, calib: CalibrationTable, flat_slope: float,
+                 ramp_first_bin: bool) -> tuple:
+    """The leading arguments of the compiled lookup kernels for height map ``h_px``."""
     # 3 px margin: everything outside has zero gradient even after the border copy.
-    box = nonzero_box(h_px, 3)
-    if box is None:
-        return
+    box = nonzero_box(h_px, 3) or (0, 0, 0, 0)
     r0, r1, c0, c1 = box
-    if r1 - r0 < 3 or c1 - c0 < 3:
+    if r1 > r0 and (r1 - r0 < 3 or c1 - c0 < 3):
         raise TactbenchError("height map is smaller than 3x3 pixels; give a full sensor image")
     bins = calib.bins
     step = 0.5 * np.pi / (bins - 1)  # width of a slope bin, radians
     t = bin_tables(bins)
-    add_lookup_change(
-        np.ascontiguousarray(h_px, dtype=np.float32), np.array(box, dtype=np.int64),
-        calib.coeffs.reshape(bins * bins, 3, 6), bins,
-        (t.mag_below, t.mag_edge, t.dir_below, t.dir_edge), np.float32(flat_slope),
-        np.float32(math.tan(step)), np.float32(2.0 / step if ramp_first_bin else 0.0), image,
-    )
+    return (np.ascontiguousarray(h_px, dtype=np.float32), np.array(box, dtype=np.int64),
+            calib.coeffs.reshape(bins * bins, 3, 6), bins,
+            (t.mag_below, t.mag_edge, t.dir_below, t.dir_edge), np.float32(flat_slope),
+            np.float32(math.tan(step)), np.float32(2.0 / step if ramp_first_bin else 0.0))
+
+
+def _add_change(image: np.ndarray, h_px: np.ndarray, calib: CalibrationTable,
+                flat_slope: float, ramp_first_bin: bool) -> None:
+    """Add the lookup colour change of height map ``h_px`` (pixel units) to ``image`` in place."""
+    add_lookup_change(*_lookup_args(h_px, calib, flat_slope, ramp_first_bin), image)
 
 
 def intensity_change(gel_height: np.ndarray, calib: CalibrationTable, sensor: SensorSpec,
@@ -116,6 +118,11 @@ def intensity_change(gel_height: np.ndarray, calib: CalibrationTable, sensor: Se
     return out
 
 
+def _noise_words(rng: np.random.Generator, n: int) -> np.ndarray:
+    """n uint16 words of ``rng``'s raw bits, the draws of :func:`gaussian_noise`."""
+    return rng.bit_generator.random_raw((n + 3) // 4).view(np.uint16)[:n]
+
+
 def gaussian_noise(rng: np.random.Generator, shape: tuple[int, ...], std: float) -> np.ndarray:
     """float32 N(0, std^2) samples by inverse-CDF lookup of 16-bit uniform integers.
 
@@ -123,9 +130,7 @@ def gaussian_noise(rng: np.random.Generator, shape: tuple[int, ...], std: float)
     match a Gaussian to 1e-4), drawn from ``rng``'s raw bits: 4-5x faster than numpy's float32
     normals, and the same generator state gives the same array.
     """
-    n = int(np.prod(shape))
-    words = rng.bit_generator.random_raw((n + 3) // 4)
-    out = _NORMAL_QUANTILES.take(words.view(np.uint16)[:n])
+    out = _NORMAL_QUANTILES.take(_noise_words(rng, int(np.prod(shape))))
     out *= np.float32(std)
     return out.reshape(shape)
 
@@ -199,15 +204,17 @@ def render_tactile(gel_height: np.ndarray, calib: CalibrationTable, sensor: Sens
         image = _measured_shadows(h_px, calib, sensor, config, contact)
         if noisy:
             image += gaussian_noise(rng, image.shape, config.noise_std)
-    elif noisy and not config.shadows:  # noise first: saves a pass over the image
-        image = gaussian_noise(rng, calib.background.shape, config.noise_std)
-        image += calib.background
-        _add_change(image, h_px, calib, config.flat_slope, config.ramp_first_bin)
+    elif not config.shadows:  # the usual case: one compiled pass makes the whole image
+        words = _noise_words(rng, calib.background.size) if noisy else np.zeros(0, np.uint16)
+        out = np.empty(calib.background.shape, np.uint8)
+        render_lookup(*_lookup_args(h_px, calib, config.flat_slope, config.ramp_first_bin),
+                      calib.background, words, _NORMAL_QUANTILES, np.float32(config.noise_std),
+                      out)
+        return out
     else:
         image = calib.background.copy()
         _add_change(image, h_px, calib, config.flat_slope, config.ramp_first_bin)
-        if config.shadows:
-            image *= _shadow_gain(h_px, config)
+        image *= _shadow_gain(h_px, config)
         if noisy:
             image += gaussian_noise(rng, image.shape, config.noise_std)
     np.maximum(image, 0.0, out=image)

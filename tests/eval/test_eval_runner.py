@@ -42,8 +42,13 @@ def fakes(monkeypatch):
 def test_eval_writes_results_tables_and_a_figure(tiny_dataset: Path, tmp_path: Path, capsys):
     out = tmp_path / "res"
     assert evaluate(tiny_dataset, out, "--method", "hull,poisson", "--points", "512") == 0
-    stdout = capsys.readouterr().out
+    captured = capsys.readouterr()
+    stdout = captured.out
     assert stdout.startswith("| category | hull | poisson |")
+    # each progress line but the last says how long is left
+    done = [line for line in captured.err.splitlines() if line.startswith("[")]
+    assert len(done) == 6 and all(" left" in line for line in done[:-1])
+    assert done[-1].startswith("[6/6]") and " left" not in done[-1]
     assert [line.split(" | ")[0] for line in stdout.splitlines()[2:5]] == ["| box", "| sphere",
                                                                             "| all"]
     for method in ("hull", "poisson"):

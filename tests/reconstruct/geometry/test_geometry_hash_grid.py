@@ -132,3 +132,27 @@ def test_inputs_are_clamped_and_checked():
         HashGridConfig(start_level=17)
     with pytest.raises(TactbenchError):
         enc.set_active(0)
+
+
+@pytest.mark.parametrize("active", [1, 3, 4])
+def test_compiled_float32_path_gives_the_torch_paths_bits(active):
+    """Points that need no gradient take the compiled kernels: the same features and table
+    gradient, bit for bit, as the torch path (taken when the points need a gradient)."""
+    torch.manual_seed(2)
+    enc = HashEncoding(SMALL)
+    with torch.no_grad():
+        enc.table.uniform_(-1.0, 1.0)
+    enc.set_active(active)
+    x = torch.rand(5000, 3)
+    x[:4] = torch.tensor([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [1.0, 0.0, 0.5], [0.5, 1.0, 1e-9]])
+    grad = torch.randn(5000, SMALL.out_dim)
+    outs, grads = [], []
+    for points in (x, x.clone().requires_grad_(True)):
+        enc.table.grad = None
+        out = enc(points)
+        (out * grad).sum().backward()
+        outs.append(out.detach())
+        grads.append(enc.table.grad.clone())
+    assert type(enc(x).grad_fn).__name__ == "_CompiledLookupBackward"
+    assert torch.equal(outs[0], outs[1]) and torch.equal(grads[0], grads[1])
+    assert (outs[0][:, active * SMALL.features:] == 0).all() and grads[0].abs().sum() > 0
