@@ -1,10 +1,17 @@
-"""Time NeuS rendering on the CPU: guidance normal maps and tactile rays, forward + backward.
+"""Time rendering on the CPU: the sensor's optics, and NeuS (guidance normal maps and tactile
+rays, forward + backward).
 
-    python benchmarks/render_speed.py [--repeats 5] [--threads 2] [--profile cpu-fast]
-                                      [--normals profile|composite|surface]
+    python benchmarks/render_speed.py [--cases optics,neus] [--repeats 5] [--threads 2]
+                                      [--profile cpu-fast] [--normals profile|composite|surface]
                                       [--fields mlp-relu,mlp-softplus,SDFField-cpu-fast]
 
-Cases (median seconds over repeats, after one warm-up):
+optics: ``render_tactile`` (default generate settings, camera noise on and off) on the gel
+maps of the first 5 touches of each ``ci`` object (30 frames of 240x320), one thread: mean
+and max milliseconds per frame (best of --repeats), and the sha256 of the 30 noisy frames
+(generator ``default_rng(i)`` for frame i), to compare across versions. Target (issue 31):
+at most 1 ms per frame with unchanged images.
+
+NeuS cases (median seconds over repeats, after one warm-up):
   normal-maps  render_normal_maps, 4 orbit views at 64x64, loss = mean image, backward
   tactile      render_rays, 4096 random pixels of 20 virtual-camera touches (GelSight Mini
                240x320 intrinsics, camera 2 cm behind the gel), loss = depth + normal terms,
@@ -99,8 +106,52 @@ def median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
+def optics_case(repeats: int) -> None:
+    """Print the optics' ms per frame on 30 ci gel maps and the digest of the frames."""
+    import hashlib
+
+    from tactbench.contact import simulate_contacts
+    from tactbench.pipeline import GenerateConfig
+    from tactbench.sensor.calibration import load_calibration
+    from tactbench.sensor.deformation import deform_gel
+    from tactbench.sensor.optics import render_tactile
+    from tactbench.sensor.presets import get_sensor
+    from tactbench.shapes import load_object_mesh, resolve_shapes
+
+    config = GenerateConfig()
+    sensor = get_sensor(config.sensor)
+    calib = load_calibration(config.calibration, sensor)
+    gels = []
+    for spec in resolve_shapes("ci"):
+        mesh, _ = load_object_mesh(spec)
+        mesh.apply_scale(config.scale)
+        touches = simulate_contacts(mesh, np.zeros(3), sensor,
+                                    replace(config.contact, touches=5), seed=0)
+        gels += [deform_gel(h, float(d), config.deformation)
+                 for h, d in zip(touches.height, touches.press_depth, strict=True)]
+    frames = [render_tactile(g, calib, sensor, config.optics, np.random.default_rng(i))
+              for i, g in enumerate(gels)]
+    digest = hashlib.sha256(b"".join(f.tobytes() for f in frames)).hexdigest()[:16]
+    rng = np.random.default_rng(0)
+    for label, noise in (("with noise", rng), ("noise-free", None)):
+        per = []
+        for g in gels:
+            render_tactile(g, calib, sensor, config.optics, noise)
+            best = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                for _ in range(10):
+                    render_tactile(g, calib, sensor, config.optics, noise)
+                best.append((time.perf_counter() - t0) / 10)
+            per.append(min(best))
+        print(f"optics {label:10s}  {np.mean(per) * 1e3:.2f} ms per frame (max "
+              f"{np.max(per) * 1e3:.2f}) over {len(gels)} ci frames 240x320")
+    print(f"optics frames sha256 {digest}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default="optics,neus", help="optics, neus or both")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--profile", default="cpu-fast")
@@ -109,6 +160,10 @@ def main() -> None:
     ap.add_argument("--fields", default="mlp-relu,mlp-softplus,SDFField-cpu-fast",
                     help="comma-separated subset of the fields to time")
     args = ap.parse_args()
+    if "optics" in args.cases.split(","):
+        optics_case(args.repeats)
+    if "neus" not in args.cases.split(","):
+        return
     torch.set_num_threads(args.threads)
     cfg = get_profile(args.profile)
     if args.normals != "profile":
