@@ -19,6 +19,7 @@ to the default run and the largest difference where they are not:
     rgb       tactile images (uint8)
     unet      depth, normals and mask the shipped U-Net perceives from rgb and the no-contact
               frame (``--perception unet``)
+    mlp       the same from the shipped ``mlp-poisson`` perception
 
 A stage that differs only where an earlier one does is inherited; the first differing stage is
 where the machines diverge.
@@ -62,7 +63,7 @@ VARIANTS: dict[str, dict[str, str]] = {
     "torch-generic": {"ATEN_CPU_CAPABILITY": "default", "ONEDNN_MAX_CPU_ISA": "SSE41",
                       "MKL_CBWR": "COMPATIBLE"},
 }
-STAGES = ("mesh", "cand", "pose", "height", "depth", "normal", "gel", "rgb", "unet")
+STAGES = ("mesh", "cand", "pose", "height", "depth", "normal", "gel", "rgb", "unet", "mlp")
 
 
 def _stage_arrays(object_id: str, touches: int) -> dict[str, np.ndarray]:
@@ -93,11 +94,14 @@ def _stage_arrays(object_id: str, touches: int) -> dict[str, np.ndarray]:
     gel, rgb = render_touches(contacts.height, contacts.press_depth, sensor, config,
                               calibration, seed)
     frame = no_contact_frame(calibration, sensor, config.optics, np.random.default_rng([seed, 1]))
-    depth, normal, mask, _ = perceive_camera("unet", rgb, frame, sensor.to_dict())
+    seen = {}
+    for stage, name in (("unet", "unet"), ("mlp", "mlp-poisson")):
+        depth, normal, mask, _ = perceive_camera(name, rgb, frame, sensor.to_dict())
+        seen[stage] = np.concatenate([depth.ravel(), normal.ravel(), mask.ravel()])
     return {"mesh": np.concatenate([mesh.vertices.ravel(), mesh.faces.ravel()]),
             "cand": cand, "pose": contacts.pose, "height": contacts.height,
             "depth": contacts.depth, "normal": contacts.normal, "gel": gel, "rgb": rgb,
-            "unet": np.concatenate([depth.ravel(), normal.ravel(), mask.ravel()])}
+            **seen}
 
 
 def _run_variant(name: str, objects: list[str], touches: int, out: Path) -> None:

@@ -17,8 +17,10 @@ import torch
 
 from reconstruct.perception.base import GelGeometry, Perception
 from reconstruct.perception.camera import camera_view
-from reconstruct.perception.mlp_poisson import GradientMLP, MLPPoisson, MLPPoissonConfig
-from reconstruct.perception.unet import TactileUNet, UNetConfig, UNetPerception
+from reconstruct.perception.integer_unet import IntegerUNet
+from reconstruct.perception.mlp_poisson import IntegerMLP, MLPPoisson, MLPPoissonConfig
+from reconstruct.perception.unet import UNetConfig
+from reconstruct.perception.unet_perception import UNetPerception
 from reconstruct.virtual_camera import VirtualCamera
 from tactbench.assets import assets_dir
 from tactbench.dataset import TouchSet
@@ -27,7 +29,7 @@ from tactbench.errors import TactbenchError
 KINDS = ("oracle", "unet", "mlp-poisson")
 # Bump when the code that turns network output into geometry changes: results keyed on an older
 # fingerprint are then computed again.
-VERSION = 3  # 3: float64 inference with rounded outputs, numpy resampling (same on every CPU)
+VERSION = 4  # 4: the U-Net's integer program (exact float32 sums), one decoder; 3: float64
 
 __all__ = ["KINDS", "GelGeometry", "Perception", "fingerprint", "load_perception",
            "perceive_camera", "perceive_touches", "split_name", "weights_path"]
@@ -68,15 +70,19 @@ def _load(kind: str, path: str, stamp: tuple[int, int], sensor: str, rows: int, 
         raise TactbenchError(f"{path} was trained for sensor {saved.get('sensor')}, the data is "
                              f"of {sensor}; train one with `tactbench perception train --sensor "
                              f"{sensor}`")
+    if "program" not in saved:
+        raise TactbenchError(f"{path} holds {kind} weights of an older tactbench (no integer "
+                             "program); retrain them with `tactbench perception train`")
     if kind == "unet":
-        net = saved["net"]
-        model = TactileUNet(UNetConfig(tuple(net["encoder"]), tuple(net["decoder"])))
-        model.load_state_dict(saved["state_dict"])
-        return UNetPerception(model, rows, cols, float(saved.get("mask_logit", 0.0)))
-    config = MLPPoissonConfig(**saved["config"])
-    mlp = GradientMLP(config.hidden)
-    mlp.load_state_dict(saved["state_dict"])
-    return MLPPoisson(mlp, config, rows, cols, pixel_size)
+        program = IntegerUNet.from_dict(UNetConfig.from_dict(saved["net"]), saved["program"])
+        perception = UNetPerception(program, float(saved.get("mask_logit", 0.0)))
+    else:
+        perception = MLPPoisson(IntegerMLP.from_dict(saved["program"]),
+                                MLPPoissonConfig(**saved["config"]), pixel_size)
+    if (perception.rows, perception.cols) != (rows, cols):
+        raise TactbenchError(f"{path} was made for {perception.rows}x{perception.cols} "
+                             f"images, the sensor's are {rows}x{cols}")
+    return perception
 
 
 def _where(kind: str, path: str | None, sensor: dict) -> str:

@@ -12,6 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
+from reconstruct.perception.kernels import box_change
 from tactbench.errors import TactbenchError
 
 
@@ -60,13 +61,8 @@ def changed_pixels(rgb: np.ndarray, no_contact: np.ndarray, change: float) -> np
     ``change`` grey levels (summed over the channels, mean of a 5x5 box, edges mirrored).
 
     Integer sums, so the comparison is exact on every CPU."""
-    diff = np.abs(rgb.astype(np.int32) - no_contact.astype(np.int32)).sum(-1)
-    padded = np.pad(diff, 2, mode="reflect")
-    rows = np.cumsum(np.pad(padded, ((1, 0), (0, 0))), 0)
-    rows = rows[5:] - rows[:-5]
-    box = np.cumsum(np.pad(rows, ((0, 0), (1, 0))), 1)
-    box = box[:, 5:] - box[:, :-5]
-    return box > change * 25
+    return box_change(np.ascontiguousarray(rgb, np.uint8),
+                      np.ascontiguousarray(no_contact, np.uint8)) > change * 25
 
 
 # Learned perception computes in float64 and rounds its outputs to multiples of 2^-OUTPUT_BITS

@@ -129,6 +129,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             UNetTrainConfig,
             choose_mask_logit,
             load_touch_images,
+            make_program,
             train_unet,
             write_weights,
         )
@@ -143,8 +144,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
         payload = train_unet(data, config, Path(args.work) / f"{out.stem}.ckpt", progress)
         bar.close()
-        entry = write_weights(payload, sensor_name, out, [str(p) for p in paths],
-                              choose_mask_logit(payload, data))
+        program = make_program(payload, data)
+        entry = write_weights(payload, program, sensor_name, out, [str(p) for p in paths],
+                              choose_mask_logit(program, data))
         entry["validation"] = _validation(f"unet:{out}", paths)
         _add_manifest(out, entry)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB); held-out touches: "

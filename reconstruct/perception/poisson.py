@@ -54,5 +54,5 @@ def normals_from_gradients(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
     The gradients are of the indentation ``h`` per unit length on the gel (dimensionless); the
     object's outward normal faces the camera: ``(-gx, -gy, -1) / norm``.
     """
-    n = np.stack([-gx, -gy, -np.ones_like(gx)], axis=-1)
-    return (n / np.linalg.norm(n, axis=-1, keepdims=True)).astype(np.float32)
+    inv = 1.0 / np.sqrt(gx * gx + gy * gy + 1.0)
+    return np.stack([-gx * inv, -gy * inv, -inv], axis=-1).astype(np.float32)

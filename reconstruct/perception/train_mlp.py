@@ -22,8 +22,10 @@ from reconstruct.perception.mlp_poisson import (
     GradientMLP,
     MLPPoisson,
     MLPPoissonConfig,
+    block_features,
+    block_gradients,
     deformed_box,
-    pixel_features,
+    integer_mlp,
 )
 from tactbench.dataset import open_dataset, press_objects
 from tactbench.errors import TactbenchError
@@ -33,8 +35,8 @@ MASK_FRACTIONS = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5)
 
 def gradient_samples(paths: Sequence[Path], per_touch: int, seed: int,
                      config: MLPPoissonConfig) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(N, 5) features and (N, 2) gradient targets sampled from every touch of ``paths``,
-    three quarters inside each touch's deformed box; and the sensor description."""
+    """(N, 5) features and (N, 2) gradient targets of pixel blocks sampled from every touch of
+    ``paths``, three quarters inside each touch's deformed box; and the sensor description."""
     rng = np.random.default_rng(seed)
     feats, targets, sensor = [], [], None
     for path in paths:
@@ -48,8 +50,8 @@ def gradient_samples(paths: Sequence[Path], per_touch: int, seed: int,
                     raise TactbenchError(f"{path} has no no-contact frames (schema v1); "
                                          "regenerate it with this tactbench")
                 for k in range(len(t)):
-                    f = pixel_features(t.rgb[k], t.no_contact)
-                    gy, gx = np.gradient(t.gel[k].astype(np.float64) / sensor["pixel_size"])
+                    f = block_features(t.rgb[k], t.no_contact, config.pool)
+                    g = block_gradients(t.gel[k], sensor["pixel_size"], config.pool)
                     box = deformed_box(t.rgb[k], t.no_contact, config)
                     r0, r1, c0, c1 = box or (0, f.shape[0], 0, f.shape[1])
                     n_in = per_touch * 3 // 4 if box else 0
@@ -58,7 +60,7 @@ def gradient_samples(paths: Sequence[Path], per_touch: int, seed: int,
                     cols = np.concatenate([rng.integers(c0, c1, n_in),
                                            rng.integers(0, f.shape[1], per_touch - n_in)])
                     feats.append(f[rows, cols])
-                    targets.append(np.stack([gx[rows, cols], gy[rows, cols]], -1))
+                    targets.append(g[rows, cols])
     if not feats:
         raise TactbenchError("the training datasets hold no touches")
     return (np.concatenate(feats).astype(np.float32), np.concatenate(targets).astype(np.float32),
@@ -92,8 +94,8 @@ def fit_mlp(features: np.ndarray, targets: np.ndarray, hidden: int, steps: int =
 def choose_mask_fraction(perception: MLPPoisson, paths: Sequence[Path], touches: int) -> float:
     """The MASK_FRACTIONS value with the best mean mask IoU on the first touches of ``paths``."""
     c = perception.config
-    raw = MLPPoisson(perception.model, replace(c, mask_fraction=0.0, mask_min=0.0),
-                     perception.rows, perception.cols, perception.pixel_size)
+    raw = MLPPoisson(perception.program, replace(c, mask_fraction=0.0, mask_min=0.0),
+                     perception.pixel_size)
     scores = np.zeros(len(MASK_FRACTIONS))
     for path in paths:
         with open_dataset(path) as ds:
@@ -115,11 +117,12 @@ def train_mlp_poisson(paths: Sequence[Path], out: Path, config: MLPPoissonConfig
     start = time.perf_counter()
     x, y, sensor = gradient_samples(paths, per_touch, seed, config)
     model, losses = fit_mlp(x, y, config.hidden, steps=steps, seed=seed)
-    perception = MLPPoisson(model, config, sensor["rows"], sensor["cols"], sensor["pixel_size"])
+    program = integer_mlp(model, x, sensor["rows"], sensor["cols"], config.pool)
+    perception = MLPPoisson(program, config, sensor["pixel_size"])
     config = replace(config, mask_fraction=choose_mask_fraction(perception, paths, 4))
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.save({"kind": "mlp-poisson", "sensor": sensor["name"], "config": config.to_dict(),
-                "state_dict": model.state_dict()}, out)
+                "state_dict": model.state_dict(), "program": program.to_dict()}, out)
     return {"kind": "mlp-poisson", "sensor": sensor["name"], "data": [str(p) for p in paths],
             "samples": len(x), "config": config.to_dict(), "losses": losses,
             "wall_time_s": round(time.perf_counter() - start, 1)}

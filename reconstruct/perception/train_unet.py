@@ -23,6 +23,12 @@ from torch.nn import functional as F  # noqa: N812
 
 from reconstruct.files import written_atomically
 from reconstruct.perception.camera import gel_view
+from reconstruct.perception.integer_unet import (
+    IntegerUNet,
+    input_integers,
+    integer_unet,
+    run_program,
+)
 from reconstruct.perception.unet import TactileUNet, UNetConfig, input_channels
 from reconstruct.virtual_camera import VirtualCamera
 from tactbench.dataset import open_dataset
@@ -30,6 +36,7 @@ from tactbench.errors import TactbenchError
 
 HOLDOUT_EVERY = 10  # objects whose seed % 10 == 9 are held out for validation
 MASK_LOGITS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5)  # candidate contact thresholds of the mask head
+CALIBRATION = 32  # training touches whose activations set the integer program's scales
 
 
 @dataclass(frozen=True)
@@ -207,21 +214,34 @@ def train_unet(data: TouchImages, config: UNetTrainConfig, checkpoint: Path,
     return torch.load(checkpoint, weights_only=False)
 
 
-def choose_mask_logit(payload: dict, data: TouchImages, batch: int = 8) -> float:
-    """The MASK_LOGITS value with the best mean mask IoU on the held-out touches of ``data``
-    (the network over-calls contact where the gel is only dragged along, so the best
-    threshold sits above 0)."""
-    model = TactileUNet(UNetConfig(**{k: tuple(v) for k, v in payload["net"].items()}))
+def calibration_images(data: TouchImages, count: int = CALIBRATION) -> torch.Tensor:
+    """(count, 8, H, W) input channels of training touches spread evenly over ``data`` (the
+    activation ranges of the integer program come from them)."""
+    train = np.flatnonzero(~data.holdout) if (~data.holdout).any() else np.arange(len(data))
+    pick = train[np.linspace(0, len(train) - 1, min(count, len(train))).astype(int)]
+    return torch.cat([input_channels(data.rgb[i][None], data.no_contact[data.frame[i]])
+                      for i in pick])
+
+
+def make_program(payload: dict, data: TouchImages) -> IntegerUNet:
+    """The integer program of a checkpoint payload's network, calibrated on ``data``."""
+    model = TactileUNet(UNetConfig.from_dict(payload["net"]))
     model.load_state_dict(payload["state_dict"])
-    model.eval()
+    return integer_unet(model, calibration_images(data))
+
+
+def choose_mask_logit(program: IntegerUNet, data: TouchImages, batch: int = 8) -> float:
+    """The MASK_LOGITS value with the best mean mask IoU of the program on the held-out
+    touches of ``data`` (the network over-calls contact where the gel is only dragged along,
+    so the best threshold sits above 0)."""
     scores = np.zeros(len(MASK_LOGITS))
     idx = np.flatnonzero(data.holdout) if data.holdout.any() else np.arange(len(data))
     for start in range(0, len(idx), batch):
         part = idx[start:start + batch]
-        with torch.inference_mode():
-            logits = torch.cat([model(input_channels(data.rgb[i][None],
-                                                     data.no_contact[data.frame[i]]))
-                                for i in part])[:, 4].numpy()
+        logits = np.concatenate([
+            run_program(program, input_integers(data.rgb[i][None],
+                                                data.no_contact[data.frame[i]],
+                                                program.config.pool))[:, 4] for i in part])
         truth = data.mask[part]
         for j, tau in enumerate(MASK_LOGITS):
             m = logits > tau
@@ -230,12 +250,14 @@ def choose_mask_logit(payload: dict, data: TouchImages, batch: int = 8) -> float
     return MASK_LOGITS[int(np.argmax(scores))]
 
 
-def write_weights(payload: dict, sensor: str, out: Path, data: list[str], mask_logit: float
-                  ) -> dict:
-    """Write the weights file (the network only); returns its manifest entry."""
+def write_weights(payload: dict, program: IntegerUNet, sensor: str, out: Path,
+                  data: list[str], mask_logit: float) -> dict:
+    """Write the weights file (the network and its integer program); returns its manifest
+    entry."""
     out.parent.mkdir(parents=True, exist_ok=True)
     _save(out, {"kind": "unet", "sensor": sensor, "net": payload["net"],
-                "mask_logit": mask_logit, "state_dict": payload["state_dict"]})
+                "mask_logit": mask_logit, "state_dict": payload["state_dict"],
+                "program": program.to_dict()})
     return {"kind": "unet", "sensor": sensor, "data": data, "train": payload["train"],
             "steps": payload["step"], "wall_time_s": round(payload["seconds"], 1),
             "losses": payload["losses"], "mask_logit": mask_logit}

@@ -5,7 +5,7 @@ import torch
 
 from reconstruct.perception import load_perception
 from reconstruct.perception.evaluate import touch_scores
-from reconstruct.perception.mlp_poisson import pixel_features
+from reconstruct.perception.mlp_poisson import block_gradients, block_integers
 from reconstruct.perception.train_mlp import MASK_FRACTIONS
 from tactbench.dataset import open_dataset
 
@@ -17,16 +17,14 @@ def _held_out(presses):
 
 def test_mlp_predicts_the_gradients_of_held_out_presses(presses, mlp_weights):
     touches, sensor = _held_out(presses)
-    model = load_perception(f"mlp-poisson:{mlp_weights}", sensor).model
+    perception = load_perception(f"mlp-poisson:{mlp_weights}", sensor)
+    pool = perception.config.pool
     errors, spread = [], []
     for k in range(len(touches)):
-        inside = touches.mask[k]
-        gy, gx = np.gradient(touches.gel[k].astype(np.float64) / sensor["pixel_size"])
-        feats = pixel_features(touches.rgb[k], touches.no_contact)[inside]
-        feats = torch.from_numpy(feats).double()
-        with torch.inference_mode():
-            g = model(feats).numpy()
-        truth = np.stack([gx[inside], gy[inside]], -1)
+        inside = touches.mask[k][::pool, ::pool]
+        q = block_integers(touches.rgb[k], touches.no_contact, pool)[inside]
+        g = perception.program(torch.from_numpy(q.astype(np.float32)))
+        truth = block_gradients(touches.gel[k], sensor["pixel_size"], pool)[inside]
         errors.append(np.sqrt(((g - truth) ** 2).sum(-1)).mean())
         spread.append(np.sqrt((truth**2).sum(-1)).mean())
     # measured: mean gradient error 0.04 against a mean slope of 0.34 inside the contacts

@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from reconstruct.observations import TactileObservations
-from reconstruct.perception.unet import TactileUNet, UNetConfig
+from reconstruct.perception.integer_unet import integer_unet
+from reconstruct.perception.unet import TactileUNet, UNetConfig, input_channels
 from tactbench.dataset import open_dataset
 from tactbench.errors import TactbenchError
 
@@ -35,10 +36,13 @@ def _scrambled(touches):
 @pytest.fixture(scope="module")
 def unet_weights(tmp_path_factory):
     torch.manual_seed(0)
-    net = TactileUNet(UNetConfig())
+    net = TactileUNet(UNetConfig()).eval()
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 256, (2, 240, 320, 3), dtype=np.uint8)
+    program = integer_unet(net, input_channels(images, images[0]))
     path = tmp_path_factory.mktemp("unet") / "unet.pt"
     torch.save({"kind": "unet", "sensor": "gelsight-mini", "net": UNetConfig().to_dict(),
-                "state_dict": net.state_dict()}, path)
+                "state_dict": net.state_dict(), "program": program.to_dict()}, path)
     return path
 
 
@@ -70,3 +74,12 @@ def test_learned_perception_needs_the_no_contact_frame(presses, mlp_weights):
         TactileObservations.from_touches(touches, sensor, "orcale")
     with pytest.raises(TactbenchError, match="no unet weights"):
         TactileObservations.from_touches(touches, sensor, "unet:/nonexistent/unet.pt")
+
+
+def test_unet_weights_without_an_integer_program_are_refused(presses, tmp_path):
+    touches, sensor = _touches(presses)
+    old = tmp_path / "old-unet.pt"
+    torch.save({"kind": "unet", "sensor": "gelsight-mini", "net": UNetConfig().to_dict(),
+                "state_dict": TactileUNet(UNetConfig()).state_dict()}, old)
+    with pytest.raises(TactbenchError, match="no integer program.*retrain"):
+        TactileObservations.from_touches(touches, sensor, f"unet:{old}")

@@ -12,7 +12,7 @@ from reconstruct.perception.train_unet import (
 )
 from reconstruct.perception.unet import TactileUNet, UNetConfig, input_channels
 
-SMALL = UNetConfig(encoder=(8, 16, 16), decoder=(16, 8))
+SMALL = UNetConfig(pool=2, encoder=(8, 16, 16), decoder=(16, 8))
 
 
 def test_output_channels_and_input():
