@@ -28,9 +28,10 @@ from reconstruct.perception.unet import DIFF_SCALE, TactileUNet, UNetConfig
 
 @dataclass(frozen=True, eq=False)
 class IntConv:
-    """One 3x3 convolution, its batch norm and ReLU in integers.
+    """One 3x3 convolution (``groups`` of them side by side), its batch norm and ReLU in
+    integers.
 
-    ``weight`` (C_out, C_in, 3, 3) float32 holds integers; the next activation is
+    ``weight`` (C_out, C_in / groups, 3, 3) float32 holds integers; the next activation is
     ``clamp(round(conv(q) * scale + offset), 0, 255)`` with ``scale``, ``offset`` (1, C_out, 1, 1).
     """
 
@@ -38,10 +39,18 @@ class IntConv:
     stride: int
     scale: torch.Tensor
     offset: torch.Tensor
+    groups: int = 1
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        return requantised(F.conv2d(q, self.weight, None, self.stride, 1), self.scale,
-                           self.offset)
+        acc = F.conv2d(q, self.weight, None, self.stride, 1, 1, self.groups)
+        return requantised(acc, self.scale, self.offset)
+
+    @classmethod
+    def side_by_side(cls, convs: list[IntConv], groups: int) -> IntConv:
+        """The convolutions of several decoders' level as one (their outputs stacked)."""
+        return cls(torch.cat([c.weight for c in convs]), convs[0].stride,
+                   torch.cat([c.scale for c in convs], 1),
+                   torch.cat([c.offset for c in convs], 1), groups)
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,8 +61,10 @@ class IntegerUNet:
         config: the network's shape.
         rows, cols: image size the program was made for.
         encoder: per level, its convolutions.
-        decoder: per decoder level, its convolution (input: upsampled level below + skip).
-        head: (5, C, 1, 1) float32 integer weights of the 1x1 head.
+        decoder: per decoder level, the convolution of every decoder side by side (the first
+            takes the shared input, the others one group per decoder: its upsampled level
+            below and the skip).
+        heads: per decoder, (n, C, 1, 1) float32 integer weights of its 1x1 head.
         head_scale, head_offset: (5,) float64: output = head sum * scale + offset.
     """
 
@@ -62,7 +73,7 @@ class IntegerUNet:
     cols: int
     encoder: tuple[tuple[IntConv, ...], ...]
     decoder: tuple[IntConv, ...]
-    head: torch.Tensor
+    heads: tuple[torch.Tensor, ...]
     head_scale: np.ndarray
     head_offset: np.ndarray
 
@@ -71,20 +82,22 @@ class IntegerUNet:
         return {"rows": self.rows, "cols": self.cols,
                 "levels": [len(level) for level in self.encoder],
                 "weights": [c.weight for c in convs], "strides": [c.stride for c in convs],
+                "groups": [c.groups for c in convs],
                 "scales": [c.scale for c in convs], "offsets": [c.offset for c in convs],
-                "head": self.head, "head_scale": torch.from_numpy(self.head_scale),
+                "heads": list(self.heads), "head_scale": torch.from_numpy(self.head_scale),
                 "head_offset": torch.from_numpy(self.head_offset)}
 
     @classmethod
     def from_dict(cls, config: UNetConfig, d: dict) -> IntegerUNet:
-        convs = [IntConv(w, int(s), a, b) for w, s, a, b in
-                 zip(d["weights"], d["strides"], d["scales"], d["offsets"], strict=True)]
+        convs = [IntConv(w, int(s), a, b, int(g)) for w, s, a, b, g in
+                 zip(d["weights"], d["strides"], d["scales"], d["offsets"], d["groups"],
+                     strict=True)]
         encoder, at = [], 0
         for n in d["levels"]:
             encoder.append(tuple(convs[at:at + n]))
             at += n
         return cls(config, int(d["rows"]), int(d["cols"]), tuple(encoder), tuple(convs[at:]),
-                   d["head"], d["head_scale"].numpy(), d["head_offset"].numpy())
+                   tuple(d["heads"]), d["head_scale"].numpy(), d["head_offset"].numpy())
 
 
 def input_integers(rgb: np.ndarray, no_contact: np.ndarray, pool: int) -> torch.Tensor:
@@ -108,15 +121,20 @@ def run_program(program: IntegerUNet, q: torch.Tensor) -> np.ndarray:
     """(K, 5, H, W) float64 raw outputs at the image resolution from ``input_integers``:
     height before softplus (mm), normal before normalising, mask logit."""
     feats = []
+    q = q.contiguous(memory_format=torch.channels_last)  # oneDNN's fast layout; same sums
     for level in program.encoder:
         for conv in level:
             q = conv(q)
         feats.append(q)
-    for conv, skip in zip(program.decoder, feats[-2::-1], strict=False):
+    n = len(program.heads)
+    for k, (conv, skip) in enumerate(zip(program.decoder, feats[-2::-1], strict=False)):
         up = F.interpolate(q, scale_factor=2, mode="bilinear", align_corners=False).round_()
-        q = conv(torch.cat([up, skip], 1))
+        parts = up.chunk(n, 1) if k else (up,)
+        q = conv(torch.cat([t for part in parts for t in (part, skip)], 1))
+    sums = [F.conv2d(part, head) for part, head in zip(q.chunk(n, 1), program.heads,
+                                                          strict=True)]
     f = program.config.out_stride
-    return head_outputs(F.conv2d(q, program.head).numpy(), f,
+    return head_outputs(torch.cat(sums, 1).contiguous().numpy(), f,
                         program.head_scale / (2 * f) ** 2, program.head_offset)
 
 
@@ -129,31 +147,36 @@ def integer_unet(model: TactileUNet, calibration: torch.Tensor) -> IntegerUNet:
     if rows % config.multiple or cols % config.multiple:
         raise ValueError(f"images of {rows}x{cols} pixels: both sides must be multiples of "
                          f"{config.multiple} for this network")
-    levels = [_folded(level) for level in (*model.encoder, *model.decoder)]
     units = iter(_activation_units(model, calibration))
     unit, bound = input_units(rows, cols, config.pool)
-    full = np.full(1, LEVELS)
     encoder, feats = [], []
-    for convs in levels[:len(model.encoder)]:
-        level = []
-        for w, b, stride in convs:
+    for level in model.encoder:
+        convs = []
+        for w, b, stride in _folded(level):
             out = next(units)
-            level.append(_int_conv(w, b, stride, unit, bound, out))
-            unit, bound = out, np.broadcast_to(full, out.shape)
-        encoder.append(tuple(level))
+            convs.append(_int_conv(w, b, stride, unit, bound, out))
+            unit, bound = out, np.full(len(out), LEVELS)
+        encoder.append(tuple(convs))
         feats.append(unit)
-    decoder = []
-    for (w, b, stride), skip in zip((c for convs in levels[len(model.encoder):] for c in convs),
-                                    feats[-2::-1], strict=False):
-        unit = np.concatenate([unit, skip])
-        out = next(units)
-        decoder.append(_int_conv(w, b, stride, unit, np.broadcast_to(full, unit.shape), out))
-        unit = out
-    w = model.head.weight.detach().double().numpy() * unit[None, :, None, None]
-    head, head_scale = integer_weights(w, np.broadcast_to(full, unit.shape))
-    return IntegerUNet(config, int(rows), int(cols), tuple(encoder), tuple(decoder),
-                       torch.from_numpy(head.astype(np.float32)), head_scale,
-                       model.head.bias.detach().double().numpy())
+    decoders, heads, scales = [], [], []
+    for decoder, head in zip(model.decoders, model.heads, strict=True):
+        convs, unit = [], feats[-1]
+        for level, skip in zip(decoder, feats[-2::-1], strict=False):
+            (w, b, stride), = _folded(level)
+            unit = np.concatenate([unit, skip])
+            out = next(units)
+            convs.append(_int_conv(w, b, stride, unit, np.full(len(unit), LEVELS), out))
+            unit = out
+        decoders.append(convs)
+        w = head.weight.detach().double().numpy() * unit[None, :, None, None]
+        q, scale = integer_weights(w, np.full(len(unit), LEVELS))
+        heads.append(torch.from_numpy(q.astype(np.float32)))
+        scales.append(scale)
+    offset = torch.cat([h.bias.detach() for h in model.heads]).double().numpy()
+    decoder = tuple(IntConv.side_by_side(list(convs), 1 if k == 0 else len(decoders))
+                    for k, convs in enumerate(zip(*decoders, strict=True)))
+    return IntegerUNet(config, int(rows), int(cols), tuple(encoder), decoder, tuple(heads),
+                       np.concatenate(scales), offset)
 
 
 def _folded(level: nn.Sequential) -> list[tuple[np.ndarray, np.ndarray, int]]:

@@ -173,3 +173,22 @@ def _pixel(image, r, c):  # pragma: no cover - compiled
     if 0 <= r < h and 0 <= c < w:
         return image[r, c]
     return np.float32(0.0)
+
+
+@njit(cache=True, nogil=True)
+def unit_normals(raw, bits):  # pragma: no cover - compiled
+    """(K, H, W, 3) float32 unit normals from (K, 3, H, W) float64 raw head output: each
+    vector over sqrt((x^2 + y^2) + z^2) (at least 1e-12), rounded to multiples of 2^-bits
+    (``base.rounded``'s bits)."""
+    k, _, h, w = raw.shape
+    scale = 2.0 ** bits
+    out = np.empty((k, h, w, 3), np.float32)
+    for i in range(k):
+        for y in range(h):
+            for x in range(w):
+                a, b, c = raw[i, 0, y, x], raw[i, 1, y, x], raw[i, 2, y, x]
+                norm = max(np.sqrt(a * a + b * b + c * c), 1e-12)
+                out[i, y, x, 0] = np.rint(a / norm * scale) / scale
+                out[i, y, x, 1] = np.rint(b / norm * scale) / scale
+                out[i, y, x, 2] = np.rint(c / norm * scale) / scale
+    return out

@@ -30,15 +30,20 @@ class UNetConfig:
             first).
         decoder: channels of the decoder levels, coarse to fine (one per skip it takes, at
             most one fewer than the encoder levels); the heads sit at the finest.
+        heads: output channels of each decoder (they sum to 5: height, normal, mask logit):
+            (5,) one decoder for all, (1, 3, 1) one per output.
     """
 
     pool: int = 2
-    encoder: tuple[int, ...] = (12, 24, 48, 64)
-    decoder: tuple[int, ...] = (32, 24)
+    encoder: tuple[int, ...] = (16, 32, 64, 96)
+    decoder: tuple[int, ...] = (32, 16, 16)
+    heads: tuple[int, ...] = (1, 3, 1)
 
     def __post_init__(self) -> None:
         if not 1 <= len(self.decoder) < len(self.encoder) or self.pool < 1:
             raise ValueError("the decoder needs 1 to len(encoder) - 1 levels, pool >= 1")
+        if sum(self.heads) != 5 or min(self.heads) < 1:
+            raise ValueError("the decoders' outputs must sum to 5 channels")
 
     @property
     def out_stride(self) -> int:
@@ -55,7 +60,8 @@ class UNetConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> UNetConfig:
-        return cls(int(d["pool"]), tuple(d["encoder"]), tuple(d["decoder"]))
+        return cls(int(d["pool"]), tuple(d["encoder"]), tuple(d["decoder"]),
+                   tuple(d.get("heads", (5,))))
 
 
 def _conv(c_in: int, c_out: int, stride: int = 1) -> list[nn.Module]:
@@ -66,8 +72,9 @@ def _conv(c_in: int, c_out: int, stride: int = 1) -> list[nn.Module]:
 class TactileUNet(nn.Module):
     """(B, 8, H, W) input channels -> (B, 5, H, W): height (mm), normal (3, unit), mask logit.
 
-    ``encoder[i]`` and ``decoder[i]`` are Sequential (conv, batch norm, ReLU) x 1 or 2; the
-    integer program (``integer_net.py``) is made from exactly these modules."""
+    ``encoder[i]`` and ``decoders[d][i]`` are Sequential (conv, batch norm, ReLU) x 2 or 1,
+    ``heads[d]`` the 1x1 output convolutions; the integer program (``integer_unet.py``) is
+    made from exactly these modules."""
 
     def __init__(self, config: UNetConfig) -> None:
         super().__init__()
@@ -77,10 +84,11 @@ class TactileUNet(nn.Module):
             nn.Sequential(*_conv(c_in, c, 1 if i == 0 else 2), *_conv(c, c))
             for i, (c_in, c) in enumerate(zip((8, *enc[:-1]), enc, strict=True)))
         skips = enc[-2::-1][:len(dec)]
-        self.decoder = nn.ModuleList(
-            nn.Sequential(*_conv(i + s, c))
-            for i, s, c in zip((enc[-1], *dec[:-1]), skips, dec, strict=True))
-        self.head = nn.Conv2d(dec[-1], 5, 1)
+        self.decoders = nn.ModuleList(
+            nn.ModuleList(nn.Sequential(*_conv(i + s, c))
+                          for i, s, c in zip((enc[-1], *dec[:-1]), skips, dec, strict=True))
+            for _ in config.heads)
+        self.heads = nn.ModuleList(nn.Conv2d(dec[-1], n, 1) for n in config.heads)
 
     def raw(self, x: torch.Tensor) -> torch.Tensor:
         """(B, 5, H / out_stride, W / out_stride) head output before the final upsampling."""
@@ -88,11 +96,14 @@ class TactileUNet(nn.Module):
         for level in self.encoder:
             h = level(h)
             feats.append(h)
-        y = feats[-1]
-        for level, skip in zip(self.decoder, feats[-2::-1], strict=False):
-            y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)
-            y = level(torch.cat([y, skip], 1))
-        return self.head(y)
+        outs = []
+        for decoder, head in zip(self.decoders, self.heads, strict=True):
+            y = feats[-1]
+            for level, skip in zip(decoder, feats[-2::-1], strict=False):
+                y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)
+                y = level(torch.cat([y, skip], 1))
+            outs.append(head(y))
+        return torch.cat(outs, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         out = F.interpolate(self.raw(x), size=x.shape[-2:], mode="bilinear",

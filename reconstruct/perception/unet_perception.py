@@ -11,8 +11,15 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from reconstruct.perception.base import GelGeometry, changed_pixels, check_images, rounded
+from reconstruct.perception.base import (
+    OUTPUT_BITS,
+    GelGeometry,
+    changed_pixels,
+    check_images,
+    rounded,
+)
 from reconstruct.perception.integer_unet import IntegerUNet, input_integers, run_program
+from reconstruct.perception.kernels import unit_normals
 
 # The mask's clean-up (chosen on the training objects held out, see docs/perception.md):
 # a contact component must show colour change (at least EVIDENCE of its pixels changed by more
@@ -49,11 +56,9 @@ class UNetPerception:
         mask = np.zeros((len(out), self.rows, self.cols), bool)
         for i, raw in enumerate(out[:, 4] > self.mask_logit):
             mask[i] = clean_mask(raw, changed_pixels(rgb[i], no_contact, CHANGE))
-        height = np.where(mask, rounded(np.logaddexp(0.0, out[:, 0])) * np.float32(1e-3), 0)
-        n = out[:, 1:4]
-        norm = np.sqrt(n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2])
-        normal = rounded((n / np.maximum(norm, 1e-12)[:, None]).transpose(0, 2, 3, 1))
-        return GelGeometry(height.astype(np.float32), mask, np.ascontiguousarray(normal))
+        height = np.zeros(mask.shape, np.float32)
+        height[mask] = rounded(np.logaddexp(0.0, out[:, 0][mask])) * np.float32(1e-3)
+        return GelGeometry(height, mask, unit_normals(out[:, 1:4], OUTPUT_BITS))
 
 
 def clean_mask(mask: np.ndarray, changed: np.ndarray, evidence: float = EVIDENCE,
@@ -68,4 +73,14 @@ def clean_mask(mask: np.ndarray, changed: np.ndarray, evidence: float = EVIDENCE
     sizes = np.where(seen, sizes, 0)
     if not seen.any():
         return np.zeros_like(mask)
-    return ndimage.binary_fill_holes(np.isin(labels, index[sizes >= min_component * sizes.max()]))
+    return filled(np.isin(labels, index[sizes >= min_component * sizes.max()]))
+
+
+def filled(mask: np.ndarray) -> np.ndarray:
+    """``mask`` with its holes filled (as ``ndimage.binary_fill_holes``): the background's
+    4-connected components that do not reach the image border."""
+    labels, n = ndimage.label(~mask)
+    if n == 0:
+        return mask
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    return ~np.isin(labels, border[border > 0])

@@ -18,6 +18,7 @@ from reconstruct.perception.kernels import head_outputs
 from reconstruct.perception.unet import TactileUNet, UNetConfig, input_channels
 
 SMALL = UNetConfig(pool=2, encoder=(8, 16, 16), decoder=(16, 8))
+THREE = UNetConfig(pool=2, encoder=(8, 16, 16), decoder=(16, 8), heads=(1, 3, 1))
 
 
 def _images(n: int, rows: int = 48, cols: int = 64, seed: int = 0):
@@ -30,10 +31,10 @@ def _images(n: int, rows: int = 48, cols: int = 64, seed: int = 0):
     return rgb.astype(np.uint8), frame
 
 
-@pytest.fixture(scope="module")
-def net_and_program():
+@pytest.fixture(scope="module", params=[SMALL, THREE], ids=["one-decoder", "three-decoders"])
+def net_and_program(request):
     torch.manual_seed(0)
-    net = TactileUNet(SMALL)
+    net = TactileUNet(request.param)
     rgb, frame = _images(6)
     net.train()
     with torch.no_grad():  # batch-norm statistics of real-looking inputs
@@ -107,8 +108,8 @@ def test_exact_upsampling_is_torch_bilinear():
 def test_program_round_trips_through_a_weights_file(net_and_program, tmp_path):
     _, program = net_and_program
     torch.save({"program": program.to_dict()}, tmp_path / "w.pt")
-    back = IntegerUNet.from_dict(SMALL, torch.load(tmp_path / "w.pt",
-                                                   weights_only=True)["program"])
+    back = IntegerUNet.from_dict(program.config, torch.load(tmp_path / "w.pt",
+                                                            weights_only=True)["program"])
     rgb, frame = _images(1, seed=4)
     q = input_integers(rgb, frame, 2)
     assert np.array_equal(run_program(back, q), run_program(program, q))

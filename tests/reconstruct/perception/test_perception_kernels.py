@@ -1,9 +1,12 @@
-"""The compiled perception passes give the numpy expressions' values exactly."""
+"""The compiled perception passes and the mask's hole filling give the values of the numpy and
+scipy expressions they replace, exactly."""
 
 import numpy as np
+from scipy import ndimage
 
-from reconstruct.perception.base import changed_pixels
-from reconstruct.perception.kernels import block_inputs, camera_rays
+from reconstruct.perception.base import OUTPUT_BITS, changed_pixels, rounded
+from reconstruct.perception.kernels import block_inputs, camera_rays, unit_normals
+from reconstruct.perception.unet_perception import filled
 
 
 def test_changed_pixels_is_the_mirrored_5x5_box_of_the_colour_change():
@@ -70,3 +73,18 @@ def test_camera_rays_give_the_numpy_fixed_point_bits():
     depth, out, got = camera_rays(height, mask, normal, offset, 4)
     assert np.array_equal(got, hit) and np.array_equal(depth, np.where(hit, z, 0))
     assert np.array_equal(out[hit], normal[r[hit], c[hit]]) and not out[~hit].any()
+
+
+def test_unit_normals_are_the_rounded_numpy_normalisation():
+    raw = np.random.default_rng(3).normal(size=(2, 3, 5, 7))
+    norm = np.sqrt(raw[:, 0] * raw[:, 0] + raw[:, 1] * raw[:, 1] + raw[:, 2] * raw[:, 2])
+    ref = rounded((raw / np.maximum(norm, 1e-12)[:, None]).transpose(0, 2, 3, 1))
+    assert np.array_equal(unit_normals(raw, OUTPUT_BITS), ref)
+
+
+def test_hole_filling_is_scipys():
+    rng = np.random.default_rng(4)
+    for density in (0.3, 0.5, 0.7, 0.9):
+        mask = rng.random((40, 50)) < density
+        assert np.array_equal(filled(mask), ndimage.binary_fill_holes(mask))
+    assert not filled(np.zeros((4, 4), bool)).any() and filled(np.ones((4, 4), bool)).all()
