@@ -22,7 +22,8 @@ to the default run and the largest difference where they are not:
     mlp       the same from the shipped ``mlp-poisson`` perception
 
 A stage that differs only where an earlier one does is inherited; the first differing stage is
-where the machines diverge.
+where the machines diverge. The perception stages (unet, mlp) perceive the default run's images
+in every variant, so that they compare the perception alone.
 """
 
 from __future__ import annotations
@@ -66,8 +67,10 @@ VARIANTS: dict[str, dict[str, str]] = {
 STAGES = ("mesh", "cand", "pose", "height", "depth", "normal", "gel", "rgb", "unet", "mlp")
 
 
-def _stage_arrays(object_id: str, touches: int) -> dict[str, np.ndarray]:
-    """Every stage's arrays of one object, computed in this process."""
+def _stage_arrays(object_id: str, touches: int, images: dict | None = None
+                  ) -> dict[str, np.ndarray]:
+    """Every stage's arrays of one object, computed in this process; the perception stages
+    perceive ``images`` ({"<id>/rgb", "<id>/frame"}) where given."""
     from dataclasses import replace
 
     from reconstruct.perception import perceive_camera
@@ -95,19 +98,22 @@ def _stage_arrays(object_id: str, touches: int) -> dict[str, np.ndarray]:
                               calibration, seed)
     frame = no_contact_frame(calibration, sensor, config.optics, np.random.default_rng([seed, 1]))
     seen = {}
+    shown = (images[f"{object_id}/rgb"], images[f"{object_id}/frame"]) if images else (rgb, frame)
     for stage, name in (("unet", "unet"), ("mlp", "mlp-poisson")):
-        depth, normal, mask, _ = perceive_camera(name, rgb, frame, sensor.to_dict())
+        depth, normal, mask, _ = perceive_camera(name, *shown, sensor.to_dict())
         seen[stage] = np.concatenate([depth.ravel(), normal.ravel(), mask.ravel()])
     return {"mesh": np.concatenate([mesh.vertices.ravel(), mesh.faces.ravel()]),
             "cand": cand, "pose": contacts.pose, "height": contacts.height,
             "depth": contacts.depth, "normal": contacts.normal, "gel": gel, "rgb": rgb,
+            "frame": frame,
             **seen}
 
 
-def _run_variant(name: str, objects: list[str], touches: int, out: Path) -> None:
+def _run_variant(name: str, objects: list[str], touches: int, out: Path,
+                 images: Path | None) -> None:
     """This script with ``--save`` in a fresh process under variant ``name``'s environment."""
     cmd = [sys.executable, __file__, "--save", str(out), "--touches", str(touches),
-           "--objects", ",".join(objects)]
+           "--objects", ",".join(objects), *(["--images", str(images)] if images else [])]
     subprocess.run(cmd, env={**os.environ, **VARIANTS[name]}, check=True)
 
 
@@ -127,18 +133,21 @@ def main() -> None:
                                               "jar-0000,mug-0000")
     parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--save", help="compute in this process and write the arrays here")
+    parser.add_argument("--images", help="with --save: perceive these runs' images")
     args = parser.parse_args()
     objects = args.objects.split(",")
     if args.save:
+        images = dict(np.load(args.images)) if args.images else None
         np.savez(args.save, **{f"{o}/{k}": v for o in objects
-                               for k, v in _stage_arrays(o, args.touches).items()})
+                               for k, v in _stage_arrays(o, args.touches, images).items()})
         return
     names = args.variants.split(",")
     with tempfile.TemporaryDirectory() as tmp:
         files = {}
         for name in names:
             files[name] = Path(tmp) / f"{name}.npz"
-            _run_variant(name, objects, args.touches, files[name])
+            _run_variant(name, objects, args.touches, files[name],
+                         files[names[0]] if name != names[0] else None)
         base = np.load(files[names[0]])
         report = {}
         for name in names[1:]:
@@ -151,7 +160,9 @@ def main() -> None:
     for key, row in report.items():
         print(f"{key:<{width}}" + "".join(f"{row[s]:>18}" for s in STAGES))
     print(json.dumps({"identical": all(v == "same" for r in report.values()
-                                       for v in r.values())}))
+                                       for v in r.values()),
+                      "stages": {s: "identical" if all(r[s] == "same" for r in report.values())
+                                 else "differs" for s in STAGES}}))
 
 
 if __name__ == "__main__":

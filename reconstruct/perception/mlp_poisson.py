@@ -45,7 +45,7 @@ class MLPPoissonConfig:
         mask_min: and above this height, metres.
     """
 
-    hidden: int = 32
+    hidden: int = 64
     pool: int = 2
     box_threshold: float = 15.0
     box_margin: int = 12
