@@ -164,6 +164,7 @@ def _cmd_export_record(args: argparse.Namespace) -> int:
 
 
 DEMO_METHODS = "touchanything,tactile-only,touchsdf,poisson,hull"
+DEMO_MINUTES = 5  # measured: 4.5 min on a quiet 2-core AMD EPYC (README)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -171,6 +172,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     data = out / "ci.h5"
     quiet = ["--quiet"] if args.quiet else []
+    print(f"demo: 1/2 simulating the six ci objects (40 touches each) into {data}; 2/2 "
+          f"reconstructing each from 20 touches with {args.methods.replace(',', ', ')} and "
+          f"scoring them (EMD table and figure in {out / 'results'}); about {DEMO_MINUTES} "
+          "min on 2 cores, the progress lines say how long is left")
     code = main(["generate", "--shapes", "ci", "--touches", "40", "--jobs", str(args.jobs),
                  "--out", str(data), *quiet])
     if code:
@@ -284,7 +289,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
     """``demo``: the README's main command."""
     demo = sub.add_parser(
         "demo", help="simulate the ci set, reconstruct it with touchanything and the baselines, "
-        "print the EMD table and write the figure (~15 min on 2 cores)")
+        "print the EMD table and write the figure (~5 min on 2 cores)")
     demo.add_argument("--out", default="demo", help="folder for the dataset and results")
     demo.add_argument("--jobs", type=int, default=2, help="parallel worker processes")
     demo.add_argument("--methods", default=DEMO_METHODS, help="comma-separated methods")

@@ -161,7 +161,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             + (f", about {progress.format_duration(left)} left" if sum(waiting.values()) else ""))
 
     try:
-        runner.execute(todo, executor, on_done)
+        runner.execute(progress.interleaved(todo, lambda job: job.method), executor, on_done)
     except KeyboardInterrupt:
         print("interrupted; finished objects are kept, rerun the same command to resume",
               file=sys.stderr)

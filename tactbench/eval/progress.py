@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 
 def seconds_left(finished: Iterable[tuple[str, float]], waiting: Iterable[str],
@@ -37,3 +38,16 @@ def format_duration(seconds: float) -> str:
     if minutes < 60:
         return f"{minutes} min"
     return f"{minutes // 60} h {minutes % 60:02d} min"
+
+
+def interleaved(jobs: list, method: Callable[[Any], str]) -> list:
+    """``jobs`` reordered by round: the first job of every method, then the second of every
+    method, ... (the given order within a round), so that after one round each method's cost
+    is known to :func:`seconds_left`."""
+    rounds: dict[str, int] = {}
+    keyed = []
+    for i, job in enumerate(jobs):
+        m = method(job)
+        keyed.append((rounds.get(m, 0), i, job))
+        rounds[m] = rounds.get(m, 0) + 1
+    return [job for _, _, job in sorted(keyed, key=lambda k: k[:2])]
