@@ -65,11 +65,12 @@ def changed_pixels(rgb: np.ndarray, no_contact: np.ndarray, change: float) -> np
                       np.ascontiguousarray(no_contact, np.uint8)) > change * 25
 
 
-# Learned perception computes in float64 and rounds its outputs to multiples of 2^-OUTPUT_BITS
-# (of mm for heights, of one for normals and gradients): float32 convolutions and matrix
-# products differ per CPU and thread count in their last bits, float64 ones by ~1e-15, which
-# the rounding hides (a value flips only within 1e-15 of a rounding boundary), so every machine
-# perceives the same arrays (docs/reproducibility.md).
+# Learned perception runs integer programs (integer.py, exact sums) and computes only its last
+# steps (softplus, normalising, the Poisson solve) in float64, whose results it rounds to
+# multiples of 2^-OUTPUT_BITS (of mm for heights, of one for normals and gradients): libm and
+# FFT results may differ by ~1e-15 between machines, which the rounding hides (a value flips
+# only within that of a rounding boundary), so every machine perceives the same arrays
+# (docs/reproducibility.md).
 OUTPUT_BITS = 16
 
 
