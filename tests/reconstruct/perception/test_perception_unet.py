@@ -1,16 +1,23 @@
 """The perception U-Net: output conventions, the losses, training that lowers them and resumes
-bit for bit."""
+bit for bit, and the weights file with its integer program."""
 
 import numpy as np
 import torch
 
+from reconstruct.perception import load_perception
+from reconstruct.perception.integer_unet import input_integers, run_program
 from reconstruct.perception.train_unet import (
+    MASK_LOGITS,
     UNetTrainConfig,
+    choose_mask_logit,
     load_touch_images,
+    make_program,
     train_unet,
     unet_losses,
+    write_weights,
 )
 from reconstruct.perception.unet import TactileUNet, UNetConfig, input_channels
+from tactbench.dataset import open_dataset
 
 SMALL = UNetConfig(pool=2, encoder=(8, 16, 16), decoder=(16, 8))
 
@@ -71,3 +78,24 @@ def test_training_lowers_the_loss_and_resumes_exactly(presses, tmp_path):
     for key, value in full["state_dict"].items():
         assert torch.equal(value, resumed["state_dict"][key]), key
     assert resumed["losses"] == full["losses"]
+
+
+def test_trained_weights_ship_with_their_program_and_a_chosen_threshold(presses, tmp_path):
+    data = load_touch_images([presses[0]])
+    config = UNetTrainConfig(net=SMALL, steps=20, batch=4, crop=64, checkpoint_every=20)
+    payload = train_unet(data, config, tmp_path / "t.ckpt")
+    program = make_program(payload, data)
+    logit = choose_mask_logit(program, data)
+    assert logit in MASK_LOGITS
+    out = tmp_path / "mine.pt"
+    write_weights(payload, program, "gelsight-mini", out, ["presses.h5"], logit)
+    with open_dataset(presses[1]) as ds:
+        touches, sensor = ds.read(ds.object_ids[0]).touches, ds.sensor
+    perception = load_perception(f"unet:{out}", sensor)
+    assert perception.mask_logit == logit
+    # the loaded program perceives what the one made in memory does, bit for bit
+    direct = run_program(program, input_integers(touches.rgb, touches.no_contact, SMALL.pool))
+    assert np.array_equal(perception.raw(touches.rgb, touches.no_contact), direct)
+    geo = perception(touches.rgb, touches.no_contact)
+    assert geo.height.shape == touches.height.shape and (geo.height >= 0).all()
+    assert np.allclose(np.linalg.norm(geo.normal, axis=-1), 1, atol=1e-4)
