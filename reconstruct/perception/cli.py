@@ -91,12 +91,25 @@ def _validation(name: str, paths: list[Path]) -> dict:
             "iou": finite(scores["iou"], np.mean), "touches": len(scores["iou"])}
 
 
+def _check_image_size(kind: str, rows: int, cols: int) -> None:
+    """One line, before any work, when the network cannot take the sensor's image size."""
+    from reconstruct.perception.mlp_poisson import MLPPoissonConfig
+    from reconstruct.perception.unet import UNetConfig
+
+    multiple = UNetConfig().multiple if kind == "unet" else MLPPoissonConfig().pool
+    if rows % multiple or cols % multiple:
+        raise TactbenchError(f"{kind} needs image sides that are multiples of {multiple}; this "
+                             f"sensor's images are {rows}x{cols} pixels (crop them to "
+                             f"{rows - rows % multiple}x{cols - cols % multiple})")
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     import torch
     from tqdm import tqdm
 
     from reconstruct.perception import weights_path
     from tactbench.dataset import open_dataset
+    from tactbench.sensor.presets import get_sensor
 
     torch.set_num_threads(args.threads)
     for folder in (Path(args.work), *([Path(args.out).parent] if args.out else [])):
@@ -105,6 +118,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise TactbenchError(f"cannot create {folder} ({exc.strerror}); pass a writable "
                                  "--work / --out") from None
+    if not args.data:
+        sensor = get_sensor(args.sensor)
+        _check_image_size(args.kind, sensor.rows, sensor.cols)
     if args.data:
         paths = [Path(p) for p in args.data.split(",")]
     elif args.kind == "mlp-poisson":  # ball presses, as a real sensor would be calibrated
@@ -115,6 +131,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                                           args.per_category, args.touches, args.quiet)
     with open_dataset(paths[0]) as ds:  # the sensor (a preset or a file's) names the weights
         sensor_name = str(ds.sensor.get("name"))
+        _check_image_size(args.kind, int(ds.sensor["rows"]), int(ds.sensor["cols"]))
     out = Path(args.out) if args.out else weights_path(args.kind, sensor_name)
     out.parent.mkdir(parents=True, exist_ok=True)
     if args.kind == "mlp-poisson":

@@ -1,4 +1,5 @@
-"""`tactbench import-record --perception`: a record with images but no depth is perceived."""
+"""`tactbench perception` commands: a record with images but no depth is perceived; training
+refuses what it cannot do before any work."""
 
 import cv2
 import numpy as np
@@ -53,3 +54,14 @@ def test_show_draws_the_perceived_contact(presses, mlp_weights, tmp_path):
             f"mlp-poisson:{mlp_weights}", "--out", str(out)]
     assert main(argv) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20000
+
+
+def test_training_refuses_an_image_size_the_network_cannot_halve(tmp_path, capsys):
+    sensor = tmp_path / "odd.json"
+    sensor.write_text('{"name": "odd-mini", "rows": 250, "cols": 330, "pixel_size": "0.06mm"}')
+    argv = ["perception", "train", "--kind", "unet", "--sensor", str(sensor), "--work",
+            str(tmp_path / "work")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "multiples of 16" in err and "250x330" in err and "crop them to 240x320" in err
+    assert not any((tmp_path / "work").iterdir())  # refused before any simulation
