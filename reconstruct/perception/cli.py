@@ -108,8 +108,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from reconstruct.perception import weights_path
-    from tactbench.dataset import open_dataset
-    from tactbench.sensor.presets import get_sensor
+    from tactbench.dataset import open_dataset, sensor_description
 
     torch.set_num_threads(args.threads)
     for folder in (Path(args.work), *([Path(args.out).parent] if args.out else [])):
@@ -119,8 +118,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
             raise TactbenchError(f"cannot create {folder} ({exc.strerror}); pass a writable "
                                  "--work / --out") from None
     if not args.data:
-        sensor = get_sensor(args.sensor)
-        _check_image_size(args.kind, sensor.rows, sensor.cols)
+        sensor = sensor_description(args.sensor)
+        _check_image_size(args.kind, int(sensor["rows"]), int(sensor["cols"]))
     if args.data:
         paths = [Path(p) for p in args.data.split(",")]
     elif args.kind == "mlp-poisson":  # ball presses, as a real sensor would be calibrated
