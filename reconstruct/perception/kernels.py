@@ -125,8 +125,11 @@ def camera_rays(height, mask, normal, offset, iterations):  # pragma: no cover -
     ray's gel point), then mask and normal sampled nearest there (zero outside the image).
 
     float32 throughout, each multiply and add rounded on its own, in the order of the numpy
-    expressions this replaces (``camera.py``)."""
+    expressions this replaces (``camera.py``). Heights are read from a copy with a border of
+    zeros, so that rays inside the image need no bounds test."""
     h, w = height.shape
+    padded = np.zeros((h + 2, w + 2), np.float32)
+    padded[1:-1, 1:-1] = height
     one = np.float32(1.0)
     half = np.float32(0.5)
     off = np.float32(offset)
@@ -141,9 +144,7 @@ def camera_rays(height, mask, normal, offset, iterations):  # pragma: no cover -
             z = off
             for _ in range(iterations):
                 factor = z / off
-                u = x * factor + cu
-                v = y * factor + cv
-                z = off - _bilinear(height, u, v, one)
+                z = off - _bilinear(padded, x * factor + cu, y * factor + cv, one)
             factor = z / off
             u = x * factor + cu
             v = y * factor + cv
@@ -157,13 +158,21 @@ def camera_rays(height, mask, normal, offset, iterations):  # pragma: no cover -
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _bilinear(image, u, v, one):  # pragma: no cover - compiled
-    """image at float32 (u = column, v = row), bilinear, zero outside."""
+def _bilinear(padded, u, v, one):  # pragma: no cover - compiled
+    """The image inside ``padded`` (a border of zeros) at float32 (u = column, v = row),
+    bilinear, zero outside."""
     c0, r0 = np.floor(u), np.floor(v)
     fu, fv = u - c0, v - r0
-    c, r = np.int64(c0), np.int64(r0)
-    top = _pixel(image, r, c) * (one - fu) + _pixel(image, r, c + 1) * fu
-    bottom = _pixel(image, r + 1, c) * (one - fu) + _pixel(image, r + 1, c + 1) * fu
+    c, r = np.int64(c0) + 1, np.int64(r0) + 1  # into the padded copy
+    ph, pw = padded.shape
+    if 0 <= r and r + 1 < ph and 0 <= c and c + 1 < pw:
+        a, b = padded[r, c], padded[r, c + 1]
+        d, e = padded[r + 1, c], padded[r + 1, c + 1]
+    else:  # a ray outside the border (a negative height): read zero where out of range
+        a, b = _pixel(padded, r, c), _pixel(padded, r, c + 1)
+        d, e = _pixel(padded, r + 1, c), _pixel(padded, r + 1, c + 1)
+    top = a * (one - fu) + b * fu
+    bottom = d * (one - fu) + e * fu
     return top * (one - fv) + bottom * fv
 
 

@@ -2,6 +2,7 @@
 scipy expressions they replace, exactly."""
 
 import numpy as np
+import pytest
 from scipy import ndimage
 
 from reconstruct.perception.base import OUTPUT_BITS, changed_pixels, rounded
@@ -49,11 +50,13 @@ def _bilinear_numpy(image, u, v):
     return (top * (1 - fv) + bottom * fv).astype(np.float32)
 
 
-def test_camera_rays_give_the_numpy_fixed_point_bits():
+@pytest.mark.parametrize("lift", [0.0, -4e-3])  # a negative height sends rays off the image
+def test_camera_rays_give_the_numpy_fixed_point_bits(lift):
     rng = np.random.default_rng(2)
     rows, cols, offset = 24, 32, 0.02
     yy, xx = np.mgrid[0:rows, 0:cols]
-    height = np.maximum(0, 1.5e-3 - ((xx - 14) ** 2 + (yy - 11) ** 2) * 2e-5).astype(np.float32)
+    cap = np.maximum(0, 1.5e-3 - ((xx - 14) ** 2 + (yy - 11) ** 2) * 2e-5)
+    height = (cap + lift * (xx < 3)).astype(np.float32)
     mask = height > 2e-4
     normal = rng.normal(size=(rows, cols, 3)).astype(np.float32)
     x = (np.arange(cols, dtype=np.float32) + 0.5 - cols / 2)[None, :]
