@@ -160,9 +160,10 @@ def main() -> None:
     ap.add_argument("--fields", default="mlp-relu,mlp-softplus,SDFField-cpu-fast",
                     help="comma-separated subset of the fields to time")
     args = ap.parse_args()
-    if "optics" in args.cases.split(","):
+    cases = set(args.cases.split(","))
+    if "optics" in cases:
         optics_case(args.repeats)
-    if "neus" not in args.cases.split(","):
+    if "neus" not in cases:
         return
     torch.set_num_threads(args.threads)
     cfg = get_profile(args.profile)

@@ -29,7 +29,7 @@ from tactbench.errors import TactbenchError
 KINDS = ("oracle", "unet", "mlp-poisson")
 # Bump when the code that turns network output into geometry changes: results keyed on an older
 # fingerprint are then computed again.
-VERSION = 4  # 4: the U-Net's integer program (exact float32 sums), one decoder; 3: float64
+VERSION = 4  # 4: integer programs (exact float32 sums), mlp-poisson on 2x2 blocks; 3: float64
 
 __all__ = ["KINDS", "GelGeometry", "Perception", "fingerprint", "load_perception",
            "perceive_camera", "perceive_touches", "split_name", "weights_path"]

@@ -117,17 +117,17 @@ def _cmd_train(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise TactbenchError(f"cannot create {folder} ({exc.strerror}); pass a writable "
                                  "--work / --out") from None
-    if not args.data:
-        sensor = sensor_description(args.sensor)
-        _check_image_size(args.kind, int(sensor["rows"]), int(sensor["cols"]))
     if args.data:
         paths = [Path(p) for p in args.data.split(",")]
-    elif args.kind == "mlp-poisson":  # ball presses, as a real sensor would be calibrated
-        paths = [simulate_presses(Path(args.work), args.sensor, args.calibration, args.presses,
-                                  args.quiet)]
     else:
-        paths = simulate_training_touches(Path(args.work), args.sensor, args.calibration,
-                                          args.per_category, args.touches, args.quiet)
+        sensor = sensor_description(args.sensor)
+        _check_image_size(args.kind, int(sensor["rows"]), int(sensor["cols"]))
+        if args.kind == "mlp-poisson":  # ball presses, as a real sensor would be calibrated
+            paths = [simulate_presses(Path(args.work), args.sensor, args.calibration,
+                                      args.presses, args.quiet)]
+        else:
+            paths = simulate_training_touches(Path(args.work), args.sensor, args.calibration,
+                                              args.per_category, args.touches, args.quiet)
     with open_dataset(paths[0]) as ds:  # the sensor (a preset or a file's) names the weights
         sensor_name = str(ds.sensor.get("name"))
         _check_image_size(args.kind, int(ds.sensor["rows"]), int(ds.sensor["cols"]))

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from reconstruct.perception.kernels import bilinear_taps
+
 EXACT = 2.0 ** 24  # float32 integers are exact up to here
 LEVELS = 255.0  # activations are integers 0..LEVELS
 PERCENTILE = 99.99  # of a channel's calibration activations, mapped to LEVELS
@@ -46,11 +48,8 @@ def upsampled(x: np.ndarray, f: int, axis: int) -> np.ndarray:
     """Bilinear upsampling by the integer ``f`` along ``axis`` (align_corners=False, as torch's
     ``interpolate``) times 2f: integer weights, so integers stay exact (int64) and floats take
     one correctly rounded multiply and add per output."""
-    n = x.shape[axis]
-    twice = np.maximum(2 * np.arange(n * f) + 1 - f, 0)  # 2f x source position
-    i0 = twice // (2 * f)
-    w1 = twice - i0 * (2 * f)
+    lo, hi, w1 = bilinear_taps(x.shape[axis], f)
     shape = [1] * x.ndim
-    shape[axis] = n * f
-    return (np.take(x, i0, axis) * (2 * f - w1).reshape(shape)
-            + np.take(x, np.minimum(i0 + 1, n - 1), axis) * w1.reshape(shape))
+    shape[axis] = len(lo)
+    return (np.take(x, lo, axis) * (2 * f - w1).reshape(shape)
+            + np.take(x, hi, axis) * w1.reshape(shape))

@@ -1,5 +1,6 @@
 """Compiled passes of the learned perceptions around their integer programs: the input integers
-from the images, the changed-pixel test, and the U-Net head's exact upsampling to the image.
+from the images, the changed-pixel test, the U-Net head's exact upsampling to the image, its
+unit normals, and the camera view's fixed-point rays.
 
 Integer sums, then one float64 multiply and one add per value (no fused multiply-add, no
 reassociation): the same bits as the numpy expressions they replace, on every CPU.
@@ -49,8 +50,8 @@ def head_outputs(acc, f, scale, offset):  # pragma: no cover - compiled
     divided by (2f)^2."""
     k, nc, h, w = acc.shape
     two = 2 * f
-    x0, x1, wx1 = _taps(w, f)
-    y0, y1, wy1 = _taps(h, f)
+    x0, x1, wx1 = bilinear_taps(w, f)
+    y0, y1, wy1 = bilinear_taps(h, f)
     out = np.empty((k, nc, h * f, w * f))
     for i in range(k):
         for c in range(nc):
@@ -66,7 +67,7 @@ def head_outputs(acc, f, scale, offset):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _taps(n, f):  # pragma: no cover - compiled
+def bilinear_taps(n, f):  # pragma: no cover - compiled
     """Lower and upper source index and the upper weight (units of 1/(2f)) of each of the
     n f outputs of a bilinear upsampling by f (align_corners=False)."""
     lo = np.empty(n * f, np.int64)

@@ -115,7 +115,7 @@ class IntegerMLP:
 
     def __call__(self, q: torch.Tensor) -> np.ndarray:
         """(N, 2) float64 gradients of (N, 5) float32 feature integers."""
-        for w, s, o in zip(self.weights, self.scales, self.offsets, strict=False):
+        for w, s, o in zip(self.weights[:-1], self.scales, self.offsets, strict=True):
             q = requantised(q @ w.T, s, o)
         acc = (q @ self.weights[-1].T).numpy().astype(np.float64)
         return acc * self.out_scale + self.out_offset

@@ -1,11 +1,12 @@
 """The perception U-Net: tactile image -> height, normal and contact mask.
 
 The image is average pooled by ``pool`` (the gel's blur makes the signal smooth), an encoder
-halves the resolution at each level after the first, and one decoder with skip connections
-climbs back ``len(decoder)`` levels; a 1x1 head gives the five outputs there, upsampled
-bilinearly to the full resolution. Input channels (``input_channels``): the image and its
-difference from the no-contact frame, plus the pixel position (the optics' colour change
-depends on it). Inference runs the integer program of ``integer_net.py``.
+halves the resolution at each level after the first, and one decoder per entry of ``heads``
+(skip connections from the encoder) climbs back ``len(decoder)`` levels; 1x1 heads give the
+five outputs there (height, normal, mask logit), upsampled bilinearly to the full resolution.
+Input channels (``input_channels``): the image and its difference from the no-contact frame,
+plus the pixel position (the optics' colour change depends on it). This float network is
+what is trained; inference runs its integer program (``integer_unet.py``).
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ class UNetConfig:
     @classmethod
     def from_dict(cls, d: dict) -> UNetConfig:
         return cls(int(d["pool"]), tuple(d["encoder"]), tuple(d["decoder"]),
-                   tuple(d.get("heads", (5,))))
+                   tuple(d["heads"]))
 
 
 def _conv(c_in: int, c_out: int, stride: int = 1) -> list[nn.Module]:
