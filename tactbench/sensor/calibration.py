@@ -79,22 +79,13 @@ class CalibrationTable:
             )
         coeffs.setflags(write=False)
         background.setflags(write=False)
-        # Derived layout for fast per-pixel gathers: row 6*c + k holds term k of channel c.
-        terms = np.ascontiguousarray(coeffs.reshape(b * b, 18).T)
-        terms.setflags(write=False)
         for name, value in (("coeffs", coeffs), ("background", background), ("bins", b),
-                            ("rows", rows), ("cols", cols), ("meta", dict(self.meta)),
-                            ("_terms", terms)):
+                            ("rows", rows), ("cols", cols), ("meta", dict(self.meta))):
             object.__setattr__(self, name, value)
 
-    def __reduce__(self):  # pickle the fields only; the derived layout is rebuilt
+    def __reduce__(self):  # pickle the fields: unpickling checks them and freezes the arrays
         return (CalibrationTable, (self.bins, self.coeffs, self.rows, self.cols,
                                    self.background, self.sensor, self.meta, self.shadows))
-
-    @property
-    def coeffs_by_term(self) -> np.ndarray:
-        """(18, bins * bins) float32 view of ``coeffs``: row 6 c + k = term k of channel c."""
-        return self._terms
 
 
 def poly_rescale_matrix(ax: float, bx: float, ay: float, by: float) -> np.ndarray:

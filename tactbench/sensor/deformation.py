@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
+from numba import njit
 
 from tactbench.errors import TactbenchError
 
@@ -111,10 +112,33 @@ def calibrated_deformation(config: DeformationConfig, meta: dict) -> Deformation
 
 def nonzero_box(h: np.ndarray, margin: int) -> tuple[int, int, int, int] | None:
     """(r0, r1, c0, c1) of the non-zero pixels of ``h`` grown by ``margin``; None if all zero."""
-    rows = np.flatnonzero(h.any(axis=1))
-    if rows.size == 0:
+    r0, r1, c0, c1 = _nonzero_extent(np.ascontiguousarray(h))
+    if r1 < 0:
         return None
-    cols = np.flatnonzero(h.any(axis=0))
-    r0, r1 = max(rows[0] - margin, 0), min(rows[-1] + margin + 1, h.shape[0])
-    c0, c1 = max(cols[0] - margin, 0), min(cols[-1] + margin + 1, h.shape[1])
-    return int(r0), int(r1), int(c0), int(c1)
+    rows, cols = h.shape
+    return (max(r0 - margin, 0), min(r1 + margin + 1, rows), max(c0 - margin, 0),
+            min(c1 + margin + 1, cols))
+
+
+@njit(cache=True, nogil=True)
+def _nonzero_extent(h):  # pragma: no cover - compiled
+    """First and last row and column of ``h`` (H, W) holding a non-zero; rows -1 if none.
+    One branch-free pass (the loops run on SIMD lanes), then two short scans."""
+    rows, cols = h.shape
+    in_col = np.zeros(cols, np.uint8)
+    r0, r1 = rows, -1
+    for r in range(rows):
+        row, in_row = h[r], np.uint8(0)
+        for c in range(cols):
+            nonzero = np.uint8(row[c] != 0)
+            in_col[c] |= nonzero
+            in_row |= nonzero
+        if in_row:
+            r0, r1 = min(r0, r), r
+    c0, c1 = 0, cols - 1
+    if r1 >= 0:
+        while not in_col[c0]:
+            c0 += 1
+        while not in_col[c1]:
+            c1 -= 1
+    return r0, r1, c0, c1

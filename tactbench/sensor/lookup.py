@@ -96,14 +96,56 @@ def _slopes(up, mid, dn, t, u, p):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _row_change(h_px, r, c0, c1, coeffs, bins, tables, flat_slope, ramp_tan, ramp_scale,
-                t, u, p, chg, active):  # pragma: no cover - compiled
-    """Colour change of row ``r``, columns c0..c1, into ``chg`` (cols, 3); ``active[c]`` says
-    whether pixel c has one (|grad| > flat_slope). t, u, p: (cols,) float32 scratch."""
+def _row_bins(t, u, p, bins, tables, flat_slope, ramp_tan, ramp_scale, kk,
+              ww):  # pragma: no cover - compiled
+    """Per pixel of a row span: ``kk`` = 18 x the flat bin index (the offset of its
+    coefficients), -1 where |grad| ``t`` <= flat_slope (no change), and ``ww`` the first-bin
+    ramp weight. All arrays are views that start at the span's first column (indices never
+    negative: no wrap-around tests)."""
     mag_below, mag_edge, dir_below, dir_edge = tables
     n_cells = np.float32(mag_below.shape[0])
-    rows, cols = h_px.shape
     one, third = np.float32(1.0), np.float32(1 / 3)
+    last = bins - 1
+    for c in range(t.shape[0]):
+        tc = t[c]
+        if not tc > flat_slope:
+            kk[c] = -1
+            continue
+        i = _bin(u[c], np.float32(0.0), n_cells, mag_below, mag_edge)
+        j = _bin(p[c], np.float32(-2.0), n_cells / np.float32(4.0), dir_below, dir_edge)
+        kk[c] = (min(i, last) * bins + min(j, last)) * 18
+        w = one  # the ramp reaches 1 at half the first bin: only that bin needs it
+        if i == 0 and ramp_scale > 0:
+            tcl = min(tc, ramp_tan)
+            w = min(one, (tcl - tcl * tcl * tcl * third) * ramp_scale)
+        ww[c] = w
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _row_add(x0, y, coeffs, kk, ww, value):  # pragma: no cover - compiled
+    """``value`` (3 x span,) += the colour change of the span's pixels from column x0 of row
+    y, whose bins :func:`_row_bins` found; ``coeffs`` is the flat (bins * bins * 18,) table.
+    Unsigned offsets: the polynomial's loads carry no wrap-around tests."""
+    for c in range(kk.shape[0]):
+        k = kk[c]
+        if k < 0:
+            continue
+        w, x = ww[c], np.float32(x0 + c)
+        for ch in range(3):
+            q, e = np.uint64(k + 6 * ch), np.uint64(3 * c + ch)
+            value[e] += ((coeffs[q] * x + coeffs[q + _U2] * y + coeffs[q + _U3]) * x
+                         + (coeffs[q + _U1] * y + coeffs[q + _U4]) * y + coeffs[q + _U5]) * w
+
+
+_U1, _U2, _U3, _U4, _U5 = (np.uint64(v) for v in range(1, 6))
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _add_row(h_px, r, c0, c1, coeffs, bins, tables, flat_slope, ramp_tan, ramp_scale, value,
+             t, u, p, kk, ww):  # pragma: no cover - compiled
+    """``value`` (cols * 3,) += the colour change of row ``r``, columns c0..c1. t, u, p, ww:
+    (cols,) float32 and kk (cols,) int64 scratch."""
+    rows, cols = h_px.shape
     rr = min(max(r, 1), rows - 2)  # border pixels copy their inner neighbour's gradient
     a0, a1 = max(c0, 1), min(c1, cols - 1)
     _slopes(h_px[rr + 1, a0:a1], h_px[rr, a0 - 1:a1 + 1], h_px[rr - 1, a0:a1],
@@ -111,24 +153,17 @@ def _row_change(h_px, r, c0, c1, coeffs, bins, tables, flat_slope, ramp_tan, ram
     for c, inner in ((0, 1), (cols - 1, cols - 2)):
         if c0 <= c < c1:
             t[c], u[c], p[c] = t[inner], u[inner], p[inner]
-    y = np.float32(r)
-    for c in range(c0, c1):
-        tc = t[c]
-        active[c] = tc > flat_slope
-        if not active[c]:
-            continue
-        i = _bin(u[c], np.float32(0.0), n_cells, mag_below, mag_edge)
-        j = _bin(p[c], np.float32(-2.0), n_cells / np.float32(4.0), dir_below, dir_edge)
-        k = min(i, bins - 1) * bins + min(j, bins - 1)
-        w = one
-        if ramp_scale > 0:
-            tcl = min(tc, ramp_tan)
-            w = min(one, (tcl - tcl * tcl * tcl * third) * ramp_scale)
-        x = np.float32(c)
-        for ch in range(3):
-            chg[c, ch] = ((coeffs[k, ch, 0] * x + coeffs[k, ch, 2] * y + coeffs[k, ch, 3]) * x
-                          + (coeffs[k, ch, 1] * y + coeffs[k, ch, 4]) * y
-                          + coeffs[k, ch, 5]) * w
+    span = slice(c0, c1)
+    _row_bins(t[span], u[span], p[span], bins, tables, flat_slope, ramp_tan, ramp_scale,
+              kk[span], ww[span])
+    _row_add(c0, np.float32(r), coeffs, kk[span], ww[span], value[3 * c0:3 * c1])
+
+
+@njit(cache=True, nogil=True)
+def _scratch(cols):  # pragma: no cover - compiled
+    f = np.float32
+    return (np.empty(cols, f), np.empty(cols, f), np.empty(cols, f), np.empty(cols, np.int64),
+            np.empty(cols, f))
 
 
 @njit(cache=True, nogil=True)
@@ -138,22 +173,17 @@ def add_lookup_change(h_px, box, coeffs, bins, tables, flat_slope, ramp_tan, ram
 
     ``box`` = (r0, r1, c0, c1) bounds the pixels processed; gradients are central differences
     with the centre clamped to the interior (border pixels copy their inner neighbour, as
-    Taxim pads). ``coeffs`` is (bins * bins, 3, 6) float32. Pixels with |grad| <= flat_slope
-    are left alone; with ``ramp_scale`` > 0 the change is scaled by
-    min(1, arctan(min(t, ramp_tan)) * ramp_scale) (arctan by its cubic Taylor term, exact to
-    1e-10 below ramp_tan), else by 1.
+    Taxim pads). ``coeffs`` is the (bins * bins * 18,) float32 table, bin-major, then
+    channel, then term. Pixels with |grad| <= flat_slope are left alone; with ``ramp_scale``
+    > 0 the change is scaled by min(1, arctan(min(t, ramp_tan)) * ramp_scale) (arctan by its
+    cubic Taylor term, exact to 1e-10 below ramp_tan), else by 1.
     """
-    cols = h_px.shape[1]
-    t, u, p = np.empty(cols, np.float32), np.empty(cols, np.float32), np.empty(cols, np.float32)
-    chg = np.empty((cols, 3), np.float32)
-    active = np.zeros(cols, np.bool_)
+    rows, cols = h_px.shape
+    scratch = _scratch(cols)
+    flat_image = image.reshape(rows, cols * 3)
     for r in range(box[0], box[1]):
-        _row_change(h_px, r, box[2], box[3], coeffs, bins, tables, flat_slope, ramp_tan,
-                    ramp_scale, t, u, p, chg, active)
-        for c in range(box[2], box[3]):
-            if active[c]:
-                for ch in range(3):
-                    image[r, c, ch] += chg[c, ch]
+        _add_row(h_px, r, box[2], box[3], coeffs, bins, tables, flat_slope, ramp_tan,
+                 ramp_scale, flat_image[r], *scratch)
 
 
 @njit(cache=True, nogil=True)
@@ -168,9 +198,7 @@ def render_lookup(h_px, box, coeffs, bins, tables, flat_slope, ramp_tan, ramp_sc
     """
     rows, cols = h_px.shape
     n = cols * 3
-    t, u, p = np.empty(cols, np.float32), np.empty(cols, np.float32), np.empty(cols, np.float32)
-    chg = np.empty((cols, 3), np.float32)
-    active = np.zeros(cols, np.bool_)
+    scratch = _scratch(cols)
     value = np.empty(n, np.float32)
     zero, top = np.float32(0.0), np.float32(255.0)
     flat_background, flat_out = background.reshape(rows, n), out.reshape(rows, n)
@@ -183,12 +211,8 @@ def render_lookup(h_px, box, coeffs, bins, tables, flat_slope, ramp_tan, ramp_sc
         else:
             value[:] = bg
         if box[0] <= r < box[1]:
-            _row_change(h_px, r, box[2], box[3], coeffs, bins, tables, flat_slope, ramp_tan,
-                        ramp_scale, t, u, p, chg, active)
-            for c in range(box[2], box[3]):
-                if active[c]:
-                    for ch in range(3):
-                        value[c * 3 + ch] += chg[c, ch]
+            _add_row(h_px, r, box[2], box[3], coeffs, bins, tables, flat_slope, ramp_tan,
+                     ramp_scale, value, *scratch)
         row = flat_out[r]
         for e in range(n):
             row[e] = np.uint8(np.rint(min(max(value[e], zero), top)))

@@ -29,6 +29,7 @@ from tactbench.errors import TactbenchError
 from tactbench.sensor.calibration import CalibrationTable
 from tactbench.sensor.deformation import nonzero_box
 from tactbench.sensor.lookup import add_lookup_change, bin_tables, render_lookup
+from tactbench.sensor.pcg64 import random_raw
 from tactbench.sensor.presets import SensorSpec
 from tactbench.sensor.shadow_table import shadowed_image
 
@@ -95,7 +96,7 @@ def _lookup_args(h_px: np.ndarray, calib: CalibrationTable, flat_slope: float,
     step = 0.5 * np.pi / (bins - 1)  # width of a slope bin, radians
     t = bin_tables(bins)
     return (np.ascontiguousarray(h_px, dtype=np.float32), np.array(box, dtype=np.int64),
-            calib.coeffs.reshape(bins * bins, 3, 6), bins,
+            calib.coeffs.reshape(-1), bins,
             (t.mag_below, t.mag_edge, t.dir_below, t.dir_edge), np.float32(flat_slope),
             np.float32(math.tan(step)), np.float32(2.0 / step if ramp_first_bin else 0.0))
 
@@ -120,7 +121,7 @@ def intensity_change(gel_height: np.ndarray, calib: CalibrationTable, sensor: Se
 
 def _noise_words(rng: np.random.Generator, n: int) -> np.ndarray:
     """n uint16 words of ``rng``'s raw bits, the draws of :func:`gaussian_noise`."""
-    return rng.bit_generator.random_raw((n + 3) // 4).view(np.uint16)[:n]
+    return random_raw(rng, (n + 3) // 4).view(np.uint16)[:n]
 
 
 def gaussian_noise(rng: np.random.Generator, shape: tuple[int, ...], std: float) -> np.ndarray:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from tactbench.errors import TactbenchError
-from tactbench.sensor.deformation import DeformationConfig, deform_gel, scaled_kernel
+from tactbench.sensor.deformation import DeformationConfig, deform_gel, nonzero_box, scaled_kernel
 from tactbench.sensor.physical import ball_press_height
 from tactbench.sensor.presets import get_sensor
 
@@ -85,3 +85,22 @@ def test_bad_input():
         deform_gel(h, 1e-3, CFG)
     with pytest.raises(TactbenchError, match="shape"):
         deform_gel(np.zeros((2, 3, 4)), 1e-3, CFG)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, bool])
+def test_nonzero_box_matches_numpy(dtype):
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        h = np.zeros((int(rng.integers(1, 40)), int(rng.integers(1, 50))))
+        k = int(rng.integers(0, 4))
+        h[rng.integers(0, h.shape[0], k), rng.integers(0, h.shape[1], k)] = rng.uniform(-1, 1, k)
+        h = h.astype(dtype)
+        margin = int(rng.integers(0, 5))
+        rows, cols = np.flatnonzero(h.any(axis=1)), np.flatnonzero(h.any(axis=0))
+        want = None if rows.size == 0 else (
+            max(rows[0] - margin, 0), min(rows[-1] + margin + 1, h.shape[0]),
+            max(cols[0] - margin, 0), min(cols[-1] + margin + 1, h.shape[1]))
+        assert nonzero_box(h, margin) == want
+        flipped = nonzero_box(h[:, ::-1], margin)  # a strided view
+        assert flipped == (None if want is None else
+                           (want[0], want[1], h.shape[1] - want[3], h.shape[1] - want[2]))

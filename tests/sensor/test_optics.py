@@ -177,3 +177,25 @@ def test_shape_mismatch_is_a_clear_error():
     table = _random_table()
     with pytest.raises(TactbenchError, match="load the calibration"):
         render_tactile(np.zeros((10, 10), np.float32), table, SENSOR, OpticsConfig(), None)
+
+
+def test_frames_keep_their_digest():
+    """Shipped table, deformed ball presses (centre, on the border, shallow): the sha256 the
+    images had before the lookup kernels were restructured (the same bits, any kernel)."""
+    import hashlib
+
+    from tactbench.sensor.calibration import load_calibration
+    from tactbench.sensor.deformation import DeformationConfig, deform_gel
+
+    sensor = get_sensor("gelsight-mini")
+    table = load_calibration("default", sensor)
+    frames = []
+    presses = [((120.0, 160.0), 4e-3, 1e-3), ((10.0, 300.0), 3e-3, 1.5e-3),
+               ((200.0, 40.0), 8e-3, 0.5e-3), ((120.0, 0.0), 2e-3, 0.8e-3)]
+    for k, (centre, radius, depth) in enumerate(presses):
+        h = deform_gel(ball_press_height(sensor, centre, radius, depth), depth,
+                       DeformationConfig())
+        frames.append(render_tactile(h, table, sensor, OpticsConfig(), np.random.default_rng(k)))
+        frames.append(render_tactile(h, table, sensor, OpticsConfig(noise_std=0.0), None))
+    digest = hashlib.sha256(b"".join(f.tobytes() for f in frames)).hexdigest()[:16]
+    assert digest == "b56c61d4d3012273"
