@@ -53,11 +53,10 @@ def test_table_is_immutable_and_pickles():
     with pytest.raises(AttributeError):
         table.bins = 3
     copy = pickle.loads(pickle.dumps(table))
-    np.testing.assert_array_equal(copy.coeffs_by_term, table.coeffs_by_term)
+    np.testing.assert_array_equal(copy.coeffs, table.coeffs)
+    np.testing.assert_array_equal(copy.background, table.background)
     assert copy.meta == table.meta and copy.rows == table.rows
-    # Row 6 c + k of the derived layout is term k of channel c.
-    np.testing.assert_array_equal(table.coeffs_by_term[6 * 2 + 4].reshape(7, 7),
-                                  table.coeffs[..., 2, 4])
+    assert not copy.coeffs.flags.writeable and not copy.background.flags.writeable
 
 
 def test_rescale_matrix_is_exact():
