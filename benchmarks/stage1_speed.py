@@ -3,7 +3,7 @@
     tactbench generate --shapes ci --touches 40 --out /tmp/ci40.h5
     python benchmarks/stage1_speed.py --data /tmp/ci40.h5 [--object bottle-0000] [--touches 20]
         [--threads 1] [--steps 30] [--cases step,guided,prior,object,touchanything]
-        [--prior-weights PRIOR.pt]
+        [--prior-weights PRIOR.pt] [--cold]
 
 Cases (cpu-fast profile of ``tactile-only`` / ``touchanything``, 20 touches of GelSight Mini
 240x320 images, one torch thread unless --threads):
@@ -17,8 +17,14 @@ Cases (cpu-fast profile of ``tactile-only`` / ``touchanything``, 20 touches of G
           the fit's mean seconds per step (hash levels as scheduled: 5 of 8 by step 500)
   touchanything  seconds per object of ``touchanything`` cpu-fast with the embedded prior
           (stage 1 with its guided steps, marching cubes, stage 2), 1 run
-Targets (issue 15): tactile-only at most 30 s and touchanything at most 90 s per object, one
+Targets (issue 31): tactile-only at most 12 s and touchanything at most 40 s per object, one
 torch thread, on a quiet core. State the machine's load with the numbers.
+
+The object cases time an object as ``tactbench eval``'s workers meet it: after a short untimed
+run of the same method (4 steps, 2 of them guided, 2 stage-2 steps) has paid what only a
+process's first object pays (torch imports ``torch._dynamo`` when the first optimiser is built,
+about 1.7 s; numba loads its cached kernels). ``--cold`` times the first object of a fresh
+process instead.
 """
 
 from __future__ import annotations
@@ -73,6 +79,8 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--cases", default="step,guided,prior,object,touchanything")
+    ap.add_argument("--cold", action="store_true",
+                    help="time the object cases without the untimed warm-up run")
     ap.add_argument("--prior-weights", default=None,
                     help="prior.pt for the prior and touchanything cases (default: the shipped)")
     args = ap.parse_args()
@@ -107,11 +115,28 @@ def main() -> int:
             print(f"prior   + {guidance.views.count} views {guidance.views.size}x"
                   f"{guidance.views.size} + SDS (embedded prior): {statistics.median(t):.3f} "
                   f"s/step (min {min(t):.3f}, {len(t)} steps)")
+        if not args.cold and {"object", "touchanything"} & set(cases):
+            warm_up(obs, rec.prompt, args.prior_weights, "touchanything" in cases)
         if "object" in cases:
             time_tactile_only(obs, rec.prompt)
         if "touchanything" in cases:
             time_touchanything(obs, rec.prompt, args.prior_weights)
     return 0
+
+
+def warm_up(obs: TactileObservations, prompt: str, weights: str | None, guided: bool) -> None:
+    """A 4-step run of the timed method(s), untimed: a process's one-time costs."""
+    R = dataclasses.replace
+    base = TactileOnlyConfig.profile("cpu-fast").stage1
+    short = R(base, init=R(base.init, steps=2), optimiser=R(base.optimiser, steps=4))
+    TactileOnlyMethod().reconstruct(obs, prompt, 0, TactileOnlyConfig(stage1=short))
+    if guided:
+        cfg = TouchAnythingConfig()
+        cfg = R(cfg, stage1=R(cfg.stage1, init=R(cfg.stage1.init, steps=2),
+                              optimiser=R(cfg.stage1.optimiser, steps=4)),
+                guidance=R(cfg.guidance, start=2, prior_weights=weights),
+                stage2=R(cfg.stage2, steps=2))
+        TouchAnythingMethod().reconstruct(obs, prompt, 0, cfg)
 
 
 def time_tactile_only(obs: TactileObservations, prompt: str) -> None:
@@ -121,7 +146,7 @@ def time_tactile_only(obs: TactileObservations, prompt: str) -> None:
     total = time.perf_counter() - start
     cfg = TactileOnlyConfig.profile("cpu-fast").stage1
     fit = mesh.metadata["stage1"]["seconds_fit"]
-    print(f"object  tactile-only cpu-fast: {total:.1f} s (target 30 s; {len(mesh.faces)} "
+    print(f"object  tactile-only cpu-fast: {total:.1f} s (target 12 s; {len(mesh.faces)} "
           f"faces; fit {fit:.1f} s = {fit / (cfg.init.steps + cfg.optimiser.steps):.3f} s/step "
           f"over {cfg.init.steps} hull + {cfg.optimiser.steps} steps, levels as scheduled; "
           f"meshing {total - fit:.1f} s); load average {os.getloadavg()[0]:.2f}")
@@ -138,7 +163,7 @@ def time_touchanything(obs: TactileObservations, prompt: str, weights: str | Non
     total = time.perf_counter() - start
     s1 = mesh.metadata["stage1"]["seconds_fit"]
     s2 = mesh.metadata.get("stage2", {}).get("seconds", 0.0)
-    print(f"object  touchanything cpu-fast: {total:.1f} s (target 90 s; stage-1 fit {s1:.1f} s, "
+    print(f"object  touchanything cpu-fast: {total:.1f} s (target 40 s; stage-1 fit {s1:.1f} s, "
           f"stage 2 {s2:.1f} s, the rest meshing); load average {os.getloadavg()[0]:.2f}")
 
 
