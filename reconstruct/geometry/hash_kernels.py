@@ -44,23 +44,25 @@ def _axis(u, r):  # pragma: no cover - compiled
     return np.int64(base), np.float32(1.0) - frac, frac
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _corners(x, lvl, res, dense, mask, offsets, rows, weights):  # pragma: no cover - compiled
-    """Fill rows (8,) int64 and weights (8,) float32 of point x (3,) at level ``lvl``."""
-    r = res[lvl]
-    ix, x0, x1 = _axis(x[0], r)
-    iy, y0, y1 = _axis(x[1], r)
-    iz, z0, z1 = _axis(x[2], r)
+@njit(cache=True, nogil=True)
+def _level_corners(x, r, is_dense, mask, offset, rows, weights):  # pragma: no cover
+    """rows (N, 8) int64 and weights (N, 8) float32 of points x (N, 3) at one level
+    (resolution r, dense or hashed with ``mask``, first row ``offset``). Computed for all the
+    points before any table row is read, so the gathers that follow do not wait on them."""
     s = r + 1
-    for k in range(8):
-        bx, by, bz = k >> 2, (k >> 1) & 1, k & 1
-        cx, cy, cz = ix + bx, iy + by, iz + bz
-        if dense[lvl]:
-            row = cx + s * cy + (s * s) * cz
-        else:
-            row = (cx ^ (cy * PRIME_Y) ^ (cz * PRIME_Z)) & mask[lvl]
-        rows[k] = row + offsets[lvl]
-        weights[k] = ((x1 if bx else x0) * (y1 if by else y0)) * (z1 if bz else z0)
+    for n in range(x.shape[0]):
+        ix, x0, x1 = _axis(x[n, 0], r)
+        iy, y0, y1 = _axis(x[n, 1], r)
+        iz, z0, z1 = _axis(x[n, 2], r)
+        for k in range(8):
+            bx, by, bz = k >> 2, (k >> 1) & 1, k & 1
+            cx, cy, cz = ix + bx, iy + by, iz + bz
+            if is_dense:
+                row = cx + s * cy + (s * s) * cz
+            else:
+                row = (cx ^ (cy * PRIME_Y) ^ (cz * PRIME_Z)) & mask
+            rows[n, k] = row + offset
+            weights[n, k] = ((x1 if bx else x0) * (y1 if by else y0)) * (z1 if bz else z0)
 
 
 @njit(cache=True, nogil=True)
@@ -71,15 +73,15 @@ def encode(x, res, dense, mask, offsets, active, table, out):  # pragma: no cove
     out (N, levels * F) float32, written only in the active levels' columns.
     """
     feats = table.shape[1]
-    rows = np.empty(8, np.int64)
-    weights = np.empty(8, np.float32)
+    rows = np.empty((x.shape[0], 8), np.int64)
+    weights = np.empty((x.shape[0], 8), np.float32)
     for lvl in range(active):  # level by level: one level's rows stay in cache
+        _level_corners(x, res[lvl], dense[lvl], mask[lvl], offsets[lvl], rows, weights)
         for n in range(x.shape[0]):
-            _corners(x[n], lvl, res, dense, mask, offsets, rows, weights)
             for f in range(feats):
                 acc = np.float32(0.0)
                 for k in range(8):
-                    acc = _fma(weights[k], table[rows[k], f], acc)
+                    acc = _fma(weights[n, k], table[rows[n, k], f], acc)
                 out[n, lvl * feats + f] = acc
 
 
@@ -87,11 +89,11 @@ def encode(x, res, dense, mask, offsets, active, table, out):  # pragma: no cove
 def scatter_grad(x, res, dense, mask, offsets, active, grad, g_table):  # pragma: no cover
     """g_table[row_k, f] += grad[n, l * F + f] * w_k over points, levels, corners in order."""
     feats = g_table.shape[1]
-    rows = np.empty(8, np.int64)
-    weights = np.empty(8, np.float32)
+    rows = np.empty((x.shape[0], 8), np.int64)
+    weights = np.empty((x.shape[0], 8), np.float32)
     for lvl in range(active):  # the levels' rows are disjoint: each row sees (n, k) order
+        _level_corners(x, res[lvl], dense[lvl], mask[lvl], offsets[lvl], rows, weights)
         for n in range(x.shape[0]):
-            _corners(x[n], lvl, res, dense, mask, offsets, rows, weights)
             for k in range(8):
                 for f in range(feats):
-                    g_table[rows[k], f] += grad[n, lvl * feats + f] * weights[k]
+                    g_table[rows[n, k], f] += grad[n, lvl * feats + f] * weights[n, k]
