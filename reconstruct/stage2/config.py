@@ -64,7 +64,7 @@ class Stage2Config:
     specks).
     """
 
-    steps: int = 60
+    steps: int = 30
     resolution: int = 96
     band: float = 3.0
     level: float = 0.0
@@ -102,8 +102,9 @@ class Stage2Config:
     @classmethod
     def profiles(cls) -> dict[str, Stage2Config]:
         """``cpu-fast`` (the defaults, chosen on training seeds: docs/methods.md): grid 96,
-        60 steps, normal consistency 300, no guidance (it did not lower the EMD there and
-        cost 60 % more); ``paper``: grid 256, the paper's weights, learning rate and threshold
+        30 steps (60 scored the same within 0.3 % there, in twice the time: docs/prior.md),
+        normal consistency 300, no guidance (it did not lower the EMD there and cost 60 %
+        more); ``paper``: grid 256, the paper's weights, learning rate and threshold
         -0.03, 4 views at 512 (area-averaged down to the embedded prior's 32 pixels)."""
         paper = cls(steps=2000, resolution=256, level=-0.03, lr_sdf=1e-2, lr_deform=1e-2,
                     contact_rays=16384, free_rays=8192, views=4, view_size=512, grad_ratio=0.0,
