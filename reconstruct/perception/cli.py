@@ -10,6 +10,7 @@ both resume after an interruption.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
@@ -103,6 +104,20 @@ def _check_image_size(kind: str, rows: int, cols: int) -> None:
                              f"{rows - rows % multiple}x{cols - cols % multiple})")
 
 
+def _unet_config(args: argparse.Namespace):  # noqa: ANN202 - imports torch lazily
+    """The U-Net training settings of ``perception train``'s flags (the teacher checked)."""
+    from reconstruct.perception.train_unet import UNetTrainConfig, load_teacher
+
+    config = UNetTrainConfig.profile(args.profile)
+    if args.profile == "fast" and not args.distil_from:
+        raise TactbenchError("--profile fast is distilled: give --distil-from WIDE.pt (the "
+                             "weights of a `--profile wide` network)")
+    if args.distil_from:
+        load_teacher(args.distil_from)
+    return dataclasses.replace(config, steps=args.steps or config.steps, seed=args.seed,
+                               distil_from=args.distil_from or "")
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     import torch
     from tqdm import tqdm
@@ -111,6 +126,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from tactbench.dataset import open_dataset, sensor_description
 
     torch.set_num_threads(args.threads)
+    config = _unet_config(args) if args.kind == "unet" else None  # a bad teacher fails first
     for folder in (Path(args.work), *([Path(args.out).parent] if args.out else [])):
         try:
             folder.mkdir(parents=True, exist_ok=True)
@@ -142,7 +158,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
         _add_manifest(out, entry)
     else:
         from reconstruct.perception.train_unet import (
-            UNetTrainConfig,
             choose_mask_logit,
             load_touch_images,
             make_program,
@@ -151,7 +166,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
         )
 
         data = load_touch_images(paths, sensor_name)
-        config = UNetTrainConfig(steps=args.steps or 3000, seed=args.seed)
         bar = tqdm(total=config.steps, desc="unet", unit="step", disable=args.quiet)
 
         def progress(step: int, losses: dict[str, float]) -> None:
@@ -342,7 +356,12 @@ def add_perception_commands(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--per-category", type=int, default=10, help="objects per category/variant")
     t.add_argument("--touches", type=int, default=12, help="touches per object")
     t.add_argument("--steps", type=int, default=None,
-                   help="optimiser steps (default: U-Net 3000, mlp-poisson 4000)")
+                   help="optimiser steps (default: U-Net wide 3000, fast 5000, mlp-poisson 4000)")
+    t.add_argument("--profile", choices=("wide", "fast"), default="wide",
+                   help="U-Net: wide (a decoder per output) or fast (one decoder, the shipped "
+                   "shape, distilled from a wide one's --distil-from)")
+    t.add_argument("--distil-from", default=None, metavar="WEIGHTS",
+                   help="U-Net: a teacher's weights file whose outputs the network also learns")
     t.add_argument("--presses", type=int, default=60,
                    help="synthetic ball presses for mlp-poisson (without --data)")
     t.add_argument("--validate", default=None,

@@ -4,6 +4,10 @@ Targets come from the datasets' oracle arrays (this is the only place learned pe
 them): the object's indentation ``height`` (mm), the contact ``mask`` and the surface normals
 brought from the camera view onto the gel grid. Losses (per pixel): 0.1 x L1(height in mm) +
 1.0 x (1 - cos) of the normals on contact pixels + 5.0 x BCE(mask); AdamW, cosine schedule.
+Distillation (``distil_from``, profile ``fast``): a smaller network also learns a trained
+teacher's outputs on the same crops (L1 of the heights, (1 - cos) of the normals on contact
+pixels, L1 of the mask logits clamped at 10), which carries the teacher's accuracy into a
+network half its cost.
 Each step draws ``batch`` random crops, most centred on a contact pixel; the step's crops come
 from a generator seeded by (seed, step), so a resumed run draws the same crops as an
 uninterrupted one. A checkpoint is written every ``checkpoint_every`` steps.
@@ -12,6 +16,7 @@ uninterrupted one. A checkpoint is written every ``checkpoint_every`` steps.
 from __future__ import annotations
 
 import math
+import pickle
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -29,7 +34,7 @@ from reconstruct.perception.integer_unet import (
     integer_unet,
     run_program,
 )
-from reconstruct.perception.unet import TactileUNet, UNetConfig, input_channels
+from reconstruct.perception.unet import NETS, TactileUNet, UNetConfig, input_channels
 from reconstruct.virtual_camera import VirtualCamera
 from tactbench.dataset import open_dataset
 from tactbench.errors import TactbenchError
@@ -53,6 +58,10 @@ class UNetTrainConfig:
         contact_crops: fraction of crops centred on a random contact pixel (else anywhere).
         checkpoint_every: steps between checkpoints.
         seed: seed of the initial weights and of every step's crops.
+        distil_from: weights file of a teacher U-Net whose outputs the network also learns
+            ("": none).
+        distil_height, distil_normal, distil_mask: weights of the three distances to the
+            teacher (height in mm; normals on contact pixels; mask logits).
     """
 
     net: UNetConfig = field(default_factory=UNetConfig)
@@ -67,9 +76,25 @@ class UNetTrainConfig:
     contact_crops: float = 0.75
     checkpoint_every: int = 100
     seed: int = 0
+    distil_from: str = ""
+    distil_height: float = 1.0
+    distil_normal: float = 10.0
+    distil_mask: float = 0.1
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def profile(cls, name: str) -> UNetTrainConfig:
+        """``wide``: a decoder per output, trained alone (3000 steps); ``fast``: the shipped
+        one-decoder network, distilled from a ``wide`` one (5000 steps, normals weighted 3x;
+        set ``distil_from``)."""
+        profiles = {"wide": cls(net=NETS["wide"]),
+                    "fast": cls(net=NETS["fast"], steps=5000, loss_normal=3.0)}
+        if name not in profiles:
+            raise TactbenchError(f"unknown U-Net training profile {name!r}; use one of "
+                                 f"{', '.join(profiles)}")
+        return profiles[name]
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,6 +181,48 @@ def unet_losses(out: torch.Tensor, height: torch.Tensor, normal: torch.Tensor,
     }
 
 
+def distillation_losses(out: torch.Tensor, teacher: torch.Tensor,
+                        mask: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The distances of a batch's outputs to the teacher's (both as TactileUNet returns them)."""
+    cos = (out[:, 1:4] * teacher[:, 1:4]).sum(1, keepdim=True)
+    return {
+        "height": (out[:, :1] - teacher[:, :1]).abs().mean(),
+        "normal": ((1.0 - cos) * mask).sum() / mask.sum().clamp_min(1.0),
+        "mask": (out[:, 4:] - teacher[:, 4:]).abs().clamp(max=10.0).mean(),
+    }
+
+
+def load_teacher(path: str | Path) -> TactileUNet:
+    """The float network of a U-Net weights file, in eval mode."""
+    try:
+        saved = torch.load(path, weights_only=False)
+        net = TactileUNet(UNetConfig.from_dict(saved["net"]))
+        net.load_state_dict(saved["state_dict"])
+    except (OSError, EOFError, KeyError, RuntimeError, TypeError, ValueError,
+            pickle.UnpicklingError) as exc:
+        raise TactbenchError(f"cannot read the teacher U-Net {path} ({exc}); give a weights "
+                             "file of `tactbench perception train --kind unet`") from None
+    return net.eval()
+
+
+def _step_loss(model: TactileUNet, teacher: TactileUNet | None, config: UNetTrainConfig,
+               batch: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """The weighted loss of one batch and its logged terms."""
+    x, h, n, m = batch
+    out = model(x)
+    terms = unet_losses(out, h, n, m)
+    total = (config.loss_height * terms["height"] + config.loss_normal * terms["normal"]
+             + config.loss_mask * terms["mask"])
+    if teacher is not None:
+        with torch.no_grad():
+            target = teacher(x)
+        kd = distillation_losses(out, target, m)
+        total = total + (config.distil_height * kd["height"] + config.distil_normal
+                         * kd["normal"] + config.distil_mask * kd["mask"])
+        terms = {**terms, **{f"distil_{k}": v for k, v in kd.items()}}
+    return total, terms
+
+
 def _save(path: Path, payload: dict) -> None:
     with written_atomically(path) as tmp:
         torch.save(payload, tmp)
@@ -169,6 +236,7 @@ def train_unet(data: TouchImages, config: UNetTrainConfig, checkpoint: Path,
     ``step``, ``losses`` (the mean loss terms between checkpoints) and ``seconds`` (training
     wall time). ``progress(step, losses)`` is called after each checkpoint.
     """
+    teacher = load_teacher(config.distil_from) if config.distil_from else None
     torch.manual_seed(config.seed)
     model = TactileUNet(config.net)
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
@@ -191,10 +259,8 @@ def train_unet(data: TouchImages, config: UNetTrainConfig, checkpoint: Path,
     while state["step"] < config.steps:
         step = state["step"]
         rng = np.random.default_rng([config.seed, step])
-        x, h, n, m = _crops(data, rng.choice(train_idx, config.batch), config, rng)
-        terms = unet_losses(model(x), h, n, m)
-        total = (config.loss_height * terms["height"] + config.loss_normal * terms["normal"]
-                 + config.loss_mask * terms["mask"])
+        batch = _crops(data, rng.choice(train_idx, config.batch), config, rng)
+        total, terms = _step_loss(model, teacher, config, batch)
         opt.zero_grad(set_to_none=True)
         total.backward()
         opt.step()

@@ -65,6 +65,13 @@ class UNetConfig:
                    tuple(d["heads"]))
 
 
+NETS = {
+    "wide": UNetConfig(),  # a decoder per output: the teacher the fast network is distilled from
+    "fast": UNetConfig(encoder=(12, 24, 48, 64), decoder=(32, 24), heads=(5,)),  # shipped
+}
+"""Named network shapes of ``tactbench perception train --profile``."""
+
+
 def _conv(c_in: int, c_out: int, stride: int = 1) -> list[nn.Module]:
     return [nn.Conv2d(c_in, c_out, 3, stride, 1, bias=False), nn.BatchNorm2d(c_out),
             nn.ReLU(True)]

@@ -14,10 +14,12 @@ and the bin is the number of bin edges, mapped the same way, at or below the val
 semantics; edges on the axes and at 45 degrees are exact). A table of ``CELLS`` uniform cells
 over each coordinate gives the edges below a cell and the next edge, so the bin costs two
 gathers and a comparison. The kernels then evaluate ``w[i, j] . [x^2, y^2, xy, x, y, 1]`` in
-float32 with separate multiplies and adds (numba does not fuse them), a row at a time: the
-slopes of a row first (a loop the compiler puts on SIMD lanes), then the bins and the
-polynomial of its sloped pixels. :func:`render_lookup` makes the whole image (background,
-camera noise, change, rounding to uint8) in that one pass.
+float32 with separate multiplies and adds (numba does not fuse them), a row at a time, in
+three loops: the slopes of the row (without branches, so the compiler puts it on SIMD lanes),
+the bins of its sloped pixels, and their polynomials. Separate loops keep each one's values in
+registers; running them over views that start at the box's first column and reading the table
+at unsigned offsets frees them of numba's negative-index tests. :func:`render_lookup` makes the
+whole image (background, camera noise, change, rounding to uint8) in that one pass.
 """
 
 from __future__ import annotations

@@ -65,3 +65,15 @@ def test_training_refuses_an_image_size_the_network_cannot_halve(tmp_path, capsy
     err = capsys.readouterr().err
     assert "multiples of 16" in err and "250x330" in err and "crop them to 240x320" in err
     assert not any((tmp_path / "work").iterdir())  # refused before any simulation
+
+
+def test_distillation_needs_a_readable_teacher_before_any_work(tmp_path, capsys):
+    base = ["perception", "train", "--kind", "unet", "--work", str(tmp_path / "work")]
+    assert main([*base, "--profile", "fast"]) == 2
+    assert "--distil-from" in capsys.readouterr().err
+    broken = tmp_path / "teacher.pt"
+    broken.write_bytes(b"not a weights file")
+    assert main([*base, "--profile", "fast", "--distil-from", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot read the teacher U-Net" in err and "Traceback" not in err
+    assert not (tmp_path / "work").exists() or not any((tmp_path / "work").iterdir())

@@ -10,14 +10,16 @@ from reconstruct.perception.train_unet import (
     MASK_LOGITS,
     UNetTrainConfig,
     choose_mask_logit,
+    distillation_losses,
     load_touch_images,
     make_program,
     train_unet,
     unet_losses,
     write_weights,
 )
-from reconstruct.perception.unet import TactileUNet, UNetConfig, input_channels
+from reconstruct.perception.unet import NETS, TactileUNet, UNetConfig, input_channels
 from tactbench.dataset import open_dataset
+from tactbench.errors import TactbenchError
 
 SMALL = UNetConfig(pool=2, encoder=(8, 16, 16), decoder=(16, 8))
 
@@ -99,3 +101,53 @@ def test_trained_weights_ship_with_their_program_and_a_chosen_threshold(presses,
     geo = perception(touches.rgb, touches.no_contact)
     assert geo.height.shape == touches.height.shape and (geo.height >= 0).all()
     assert np.allclose(np.linalg.norm(geo.normal, axis=-1), 1, atol=1e-4)
+
+
+def test_distillation_distances_vanish_on_the_teacher_and_count_contact_normals_only():
+    with torch.no_grad():
+        out = TactileUNet(SMALL).eval()(torch.rand(2, 8, 32, 32))
+    m = torch.zeros(2, 1, 32, 32)
+    m[:, :, :8] = 1.0
+    assert all(float(v) < 1e-6 for v in distillation_losses(out, out, m).values())
+    other = out.clone()
+    other[:, 1:4, 8:] = -other[:, 1:4, 8:]  # opposite normals where there is no contact
+    other[:, :1] += 0.25
+    kd = distillation_losses(out, other, m)
+    assert float(kd["normal"]) < 1e-6 and abs(float(kd["height"]) - 0.25) < 1e-5
+    other[:, 1:4, :8] = -out[:, 1:4, :8]  # and where there is: 1 - cos = 2
+    assert abs(float(distillation_losses(out, other, m)["normal"]) - 2.0) < 1e-5
+
+
+def test_distillation_pulls_the_student_to_the_teacher(presses, tmp_path):
+    data = load_touch_images([presses[0]])
+    base = UNetTrainConfig(net=SMALL, steps=20, batch=4, crop=64, checkpoint_every=20)
+    teacher = train_unet(data, base, tmp_path / "teacher.ckpt")
+    program = make_program(teacher, data)
+    weights = tmp_path / "teacher.pt"
+    write_weights(teacher, program, "gelsight-mini", weights, ["presses.h5"], 0.0)
+    student = UNetConfig(pool=2, encoder=(4, 8, 8), decoder=(8,), heads=(5,))
+    config = UNetTrainConfig(net=student, steps=40, batch=4, crop=64, checkpoint_every=20,
+                             distil_from=str(weights))
+    payload = train_unet(data, config, tmp_path / "student.ckpt")
+    first, last = payload["losses"][0], payload["losses"][-1]
+    assert {"distil_height", "distil_normal", "distil_mask"} <= set(last)
+    assert last["distil_height"] < first["distil_height"]
+    with_other_teacher = UNetTrainConfig(**{**config.__dict__, "distil_from": "other.pt"})
+    try:
+        train_unet(data, with_other_teacher, tmp_path / "student.ckpt")
+    except TactbenchError as err:
+        assert "other settings" in str(err) or "teacher" in str(err)
+    else:
+        raise AssertionError("a checkpoint of another teacher was resumed")
+
+
+def test_training_profiles():
+    fast = UNetTrainConfig.profile("fast")
+    assert fast.net == NETS["fast"] and fast.net.heads == (5,) and fast.steps == 5000
+    assert UNetTrainConfig.profile("wide").net == NETS["wide"] == UNetConfig()
+    try:
+        UNetTrainConfig.profile("huge")
+    except TactbenchError as err:
+        assert "wide, fast" in str(err)
+    else:
+        raise AssertionError("an unknown profile was accepted")
