@@ -120,8 +120,10 @@ class _Lookup(torch.autograd.Function):
 
     Forward through ``embedding_bag`` (one fused gather-and-sum, ~4x faster than gathering
     (M, 8, F) rows); backward scatters ``w x grad`` into the table (as ``index_select``'s
-    backward) and, where ``w`` needs it, ``grad_w[m, k] = grad[m] . table[idx[m, k]]``. The
-    backward is built of differentiable ops, so double backward (autograd normals) works.
+    backward) and, where ``w`` needs it, ``grad_w[m, k] = grad[m] . table[idx[m, k]]``. That
+    backward is built of differentiable ops, so double backward (autograd normals) works;
+    without double backward (float32, two features) a compiled kernel gives its bits in one
+    pass (``hash_kernels.lookup_backward``).
     """
 
     @staticmethod
@@ -132,6 +134,14 @@ class _Lookup(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad: Tensor) -> tuple[Tensor | None, None, Tensor | None]:
         table, idx, w = ctx.saved_tensors
+        if (not torch.is_grad_enabled() and table.dtype == torch.float32 and table.shape[1] == 2
+                and all(ctx.needs_input_grad[i] for i in (0, 2))):  # no double backward
+            g_table, g_w = torch.zeros(table.shape), torch.empty(w.shape)
+            hash_kernels.lookup_backward(table.detach().numpy(), idx.contiguous().numpy(),
+                                         w.detach().contiguous().numpy(),
+                                         grad.contiguous().numpy(), g_table.numpy(),
+                                         g_w.numpy())
+            return g_table, None, g_w
         g_table = g_w = None
         if ctx.needs_input_grad[0]:
             rows = (grad[:, None, :] * w[..., None]).reshape(-1, table.shape[1])

@@ -8,7 +8,9 @@ path, in one pass over the points instead of ~20 tensor ops per level:
   corner ``k = 4 bx + 2 by + bz``);
 - features as ``embedding_bag(mode="sum", per_sample_weights)`` sums them: a fused
   multiply-add per corner in corner order, starting from zero;
-- the table gradient as ``index_add_`` scatters ``grad * w`` in (point, level, corner) order.
+- the table gradient as ``index_add_`` scatters ``grad * w`` in (point, level, corner) order;
+- for points that need an x-gradient (the torch path), :func:`lookup_backward` gives that
+  path's table and weight gradients in one pass.
 
 The same operations in the same order give the same bits on every CPU (``llvm.fma`` is
 correctly rounded wherever it runs). Rows and weights are recomputed in the backward pass
@@ -97,3 +99,21 @@ def scatter_grad(x, res, dense, mask, offsets, active, grad, g_table):  # pragma
             for k in range(8):
                 for f in range(feats):
                     g_table[rows[n, k], f] += grad[n, lvl * feats + f] * weights[n, k]
+
+
+@njit(cache=True, nogil=True)
+def lookup_backward(table, idx, w, grad, g_table, g_w):  # pragma: no cover - compiled
+    """The backward of the torch path's weighted row sums ``out[m] = sum_k w[m, k]
+    table[idx[m, k]]``: ``g_table[idx[m, k], f] += grad[m, f] * w[m, k]`` in (m, k) order
+    (``index_add_``'s) and ``g_w[m, k] = sum_f table[idx[m, k], f] * grad[m, f]`` summed from
+    zero in f order (torch's ``sum`` of two features). idx (M, 8) int64, w (M, 8) and grad
+    (M, F) float32; g_table zeroed (rows, F), g_w (M, 8)."""
+    feats = table.shape[1]
+    for m in range(idx.shape[0]):
+        for k in range(8):
+            row = idx[m, k]
+            acc = np.float32(0.0)
+            for f in range(feats):
+                g_table[row, f] += grad[m, f] * w[m, k]
+                acc += table[row, f] * grad[m, f]
+            g_w[m, k] = acc

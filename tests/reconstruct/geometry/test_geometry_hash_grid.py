@@ -156,3 +156,27 @@ def test_compiled_float32_path_gives_the_torch_paths_bits(active):
     assert type(enc(x).grad_fn).__name__ == "_CompiledLookupBackward"
     assert torch.equal(outs[0], outs[1]) and torch.equal(grads[0], grads[1])
     assert (outs[0][:, active * SMALL.features:] == 0).all() and grads[0].abs().sum() > 0
+
+
+@pytest.mark.parametrize("active", [2, 4])
+def test_compiled_backward_gives_the_differentiable_backwards_bits(active):
+    """Points that need an x-gradient: the compiled backward (no double backward) gives the
+    table gradient and x-gradient of the torch ops (taken under create_graph), bit for bit,
+    with many points sharing table rows."""
+    torch.manual_seed(3)
+    enc = HashEncoding(SMALL)
+    with torch.no_grad():
+        enc.table.uniform_(-1.0, 1.0)
+    enc.set_active(active)
+    x = torch.rand(4000, 3) * 0.3  # crowded: rows shared by many points
+    x[:3] = torch.tensor([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [1.0, 0.0, 0.5]])
+    grad = torch.randn(4000, SMALL.out_dim)
+    results = []
+    for create_graph in (False, True):
+        points = x.clone().requires_grad_(True)
+        g_x, g_table = torch.autograd.grad((enc(points) * grad).sum(), (points, enc.table),
+                                           create_graph=create_graph)
+        results.append((g_x.detach(), g_table.detach()))
+    (gx0, gt0), (gx1, gt1) = results
+    assert torch.equal(gt0, gt1) and torch.equal(gx0, gx1)
+    assert gx0.abs().sum() > 0 and gt0.abs().sum() > 0
