@@ -164,7 +164,7 @@ def _cmd_export_record(args: argparse.Namespace) -> int:
 
 
 DEMO_METHODS = "touchanything,tactile-only,touchsdf,poisson,hull"
-DEMO_MINUTES = 5  # measured: 4.5 min on a quiet 2-core AMD EPYC (README)
+DEMO_MINUTES = 4  # measured: 3.5 min on a quiet 2-core AMD EPYC (README)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
