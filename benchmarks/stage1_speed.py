@@ -23,8 +23,8 @@ torch thread, on a quiet core. State the machine's load with the numbers.
 The object cases time an object as ``tactbench eval``'s workers meet it: after a short untimed
 run of the same method (4 steps, 2 of them guided, 2 stage-2 steps) has paid what only a
 process's first object pays (torch imports ``torch._dynamo`` when the first optimiser is built;
-numba loads its cached kernels: together about 0.4 s for tactile-only). ``--cold`` times the first object of a fresh
-process instead.
+numba loads its cached kernels: together about 0.4 s for tactile-only). ``--cold`` times the
+first object of a fresh process instead.
 """
 
 from __future__ import annotations
