@@ -163,6 +163,7 @@ def _add_row(h_px, r, c0, c1, coeffs, bins, tables, flat_slope, ramp_tan, ramp_s
 
 @njit(cache=True, nogil=True)
 def _scratch(cols):  # pragma: no cover - compiled
+    """The (cols,) rows t, u, p, kk, ww that :func:`_add_row` works in."""
     f = np.float32
     return (np.empty(cols, f), np.empty(cols, f), np.empty(cols, f), np.empty(cols, np.int64),
             np.empty(cols, f))
