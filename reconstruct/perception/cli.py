@@ -15,8 +15,12 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from tactbench.errors import TactbenchError
+
+if TYPE_CHECKING:  # torch is imported lazily
+    from reconstruct.perception.train_unet import UNetTrainConfig
 
 CATEGORIES = "bottle,bowl,camera,guitar,jar,mug,airplane,can,cup,lamp,tin,vase"
 FIRST_TRAIN_SEED = 10000
@@ -92,19 +96,20 @@ def _validation(name: str, paths: list[Path]) -> dict:
             "iou": finite(scores["iou"], np.mean), "touches": len(scores["iou"])}
 
 
-def _check_image_size(kind: str, rows: int, cols: int) -> None:
-    """One line, before any work, when the network cannot take the sensor's image size."""
+def _check_image_size(kind: str, rows: int, cols: int,
+                      config: UNetTrainConfig | None = None) -> None:
+    """One line, before any work, when the network (the U-Net of ``config``, a
+    UNetTrainConfig) cannot take the sensor's image size."""
     from reconstruct.perception.mlp_poisson import MLPPoissonConfig
-    from reconstruct.perception.unet import UNetConfig
 
-    multiple = UNetConfig().multiple if kind == "unet" else MLPPoissonConfig().pool
+    multiple = config.net.multiple if kind == "unet" else MLPPoissonConfig().pool
     if rows % multiple or cols % multiple:
         raise TactbenchError(f"{kind} needs image sides that are multiples of {multiple}; this "
                              f"sensor's images are {rows}x{cols} pixels (crop them to "
                              f"{rows - rows % multiple}x{cols - cols % multiple})")
 
 
-def _unet_config(args: argparse.Namespace):  # noqa: ANN202 - imports torch lazily
+def _unet_config(args: argparse.Namespace) -> UNetTrainConfig:
     """The U-Net training settings of ``perception train``'s flags (the teacher checked)."""
     from reconstruct.perception.train_unet import UNetTrainConfig, load_teacher
 
@@ -137,7 +142,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         paths = [Path(p) for p in args.data.split(",")]
     else:
         sensor = sensor_description(args.sensor)
-        _check_image_size(args.kind, int(sensor["rows"]), int(sensor["cols"]))
+        _check_image_size(args.kind, int(sensor["rows"]), int(sensor["cols"]), config)
         if args.kind == "mlp-poisson":  # ball presses, as a real sensor would be calibrated
             paths = [simulate_presses(Path(args.work), args.sensor, args.calibration,
                                       args.presses, args.quiet)]
@@ -146,7 +151,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                                               args.per_category, args.touches, args.quiet)
     with open_dataset(paths[0]) as ds:  # the sensor (a preset or a file's) names the weights
         sensor_name = str(ds.sensor.get("name"))
-        _check_image_size(args.kind, int(ds.sensor["rows"]), int(ds.sensor["cols"]))
+        _check_image_size(args.kind, int(ds.sensor["rows"]), int(ds.sensor["cols"]), config)
     out = Path(args.out) if args.out else weights_path(args.kind, sensor_name)
     out.parent.mkdir(parents=True, exist_ok=True)
     if args.kind == "mlp-poisson":

@@ -37,7 +37,7 @@ from reconstruct.perception.integer_unet import (
 from reconstruct.perception.unet import NETS, TactileUNet, UNetConfig, input_channels
 from reconstruct.virtual_camera import VirtualCamera
 from tactbench.dataset import open_dataset
-from tactbench.errors import TactbenchError
+from tactbench.errors import TactbenchError, named
 
 HOLDOUT_EVERY = 10  # objects whose seed % 10 == 9 are held out for validation
 MASK_LOGITS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5)  # candidate contact thresholds of the mask head
@@ -85,16 +85,17 @@ class UNetTrainConfig:
         return asdict(self)
 
     @classmethod
-    def profile(cls, name: str) -> UNetTrainConfig:
+    def profiles(cls) -> dict[str, UNetTrainConfig]:
         """``wide``: a decoder per output, trained alone (3000 steps); ``fast``: the shipped
         one-decoder network, distilled from a ``wide`` one (5000 steps, normals weighted 3x;
         set ``distil_from``)."""
-        profiles = {"wide": cls(net=NETS["wide"]),
-                    "fast": cls(net=NETS["fast"], steps=5000, loss_normal=3.0)}
-        if name not in profiles:
-            raise TactbenchError(f"unknown U-Net training profile {name!r}; use one of "
-                                 f"{', '.join(profiles)}")
-        return profiles[name]
+        return {"wide": cls(net=NETS["wide"]),
+                "fast": cls(net=NETS["fast"], steps=5000, loss_normal=3.0)}
+
+    @classmethod
+    def profile(cls, name: str) -> UNetTrainConfig:
+        """The profile called ``name`` (TactbenchError names the known ones)."""
+        return named(cls.profiles(), name, "U-Net training profile")
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,27 +170,29 @@ def _crops(data: TouchImages, idx: np.ndarray, config: UNetTrainConfig,
             torch.stack(ms)[:, None])
 
 
+def _geometry_losses(out: torch.Tensor, height: torch.Tensor, normal: torch.Tensor,
+                     mask: torch.Tensor) -> dict[str, torch.Tensor]:
+    """L1 of the heights and (1 - cos) of the normals on the ``mask`` pixels."""
+    cos = (out[:, 1:4] * normal).sum(1, keepdim=True)
+    return {
+        "height": (out[:, :1] - height).abs().mean(),
+        "normal": ((1.0 - cos) * mask).sum() / mask.sum().clamp_min(1.0),
+    }
+
+
 def unet_losses(out: torch.Tensor, height: torch.Tensor, normal: torch.Tensor,
                 mask: torch.Tensor) -> dict[str, torch.Tensor]:
     """The three per-pixel losses of a batch (network output as TactileUNet returns it)."""
-    cos = (out[:, 1:4] * normal).sum(1, keepdim=True)
-    on = mask.sum().clamp_min(1.0)
-    return {
-        "height": (out[:, :1] - height).abs().mean(),
-        "normal": ((1.0 - cos) * mask).sum() / on,
-        "mask": F.binary_cross_entropy_with_logits(out[:, 4:], mask),
-    }
+    return {**_geometry_losses(out, height, normal, mask),
+            "mask": F.binary_cross_entropy_with_logits(out[:, 4:], mask)}
 
 
 def distillation_losses(out: torch.Tensor, teacher: torch.Tensor,
                         mask: torch.Tensor) -> dict[str, torch.Tensor]:
-    """The distances of a batch's outputs to the teacher's (both as TactileUNet returns them)."""
-    cos = (out[:, 1:4] * teacher[:, 1:4]).sum(1, keepdim=True)
-    return {
-        "height": (out[:, :1] - teacher[:, :1]).abs().mean(),
-        "normal": ((1.0 - cos) * mask).sum() / mask.sum().clamp_min(1.0),
-        "mask": (out[:, 4:] - teacher[:, 4:]).abs().clamp(max=10.0).mean(),
-    }
+    """The distances of a batch's outputs to the teacher's (both as TactileUNet returns them):
+    the geometry terms of :func:`unet_losses` and L1 of the mask logits clamped at 10."""
+    return {**_geometry_losses(out, teacher[:, :1], teacher[:, 1:4], mask),
+            "mask": (out[:, 4:] - teacher[:, 4:]).abs().clamp(max=10.0).mean()}
 
 
 def load_teacher(path: str | Path) -> TactileUNet:

@@ -20,8 +20,14 @@ MULTIPLIER = 0x2360ED051FC65DA44385DF649FCCF645  # PCG's default 128-bit multipl
 _WORD = (1 << 64) - 1
 _MOD = 1 << 128
 _CHAINS = 4
-_MULTIPLIER_4 = pow(MULTIPLIER, _CHAINS, _MOD)
 _INCREMENT_4 = sum(pow(MULTIPLIER, j, _MOD) for j in range(_CHAINS)) % _MOD  # x inc
+
+
+def _halves(value: int) -> tuple[np.uint64, np.uint64]:
+    return np.uint64(value >> 64), np.uint64(value & _WORD)
+
+
+_M, _M4 = _halves(MULTIPLIER), _halves(pow(MULTIPLIER, _CHAINS, _MOD))
 
 
 @intrinsic
@@ -78,10 +84,6 @@ def _words(s_hi, s_lo, inc_hi, inc_lo, m, m4, c4, out):  # pragma: no cover - co
     return last
 
 
-def _halves(value: int) -> tuple[np.uint64, np.uint64]:
-    return np.uint64(value >> 64), np.uint64(value & _WORD)
-
-
 def random_raw(rng: np.random.Generator, n: int) -> np.ndarray:
     """``rng.bit_generator.random_raw(n)`` (n uint64 words), the generator advanced the same;
     compiled for PCG64, numpy's own call for any other bit generator."""
@@ -91,8 +93,7 @@ def random_raw(rng: np.random.Generator, n: int) -> np.ndarray:
     state = bit_generator.state
     s, inc = state["state"]["state"], state["state"]["inc"]
     out = np.empty(n, np.uint64)
-    hi, lo = _words(*_halves(s), *_halves(inc), _halves(MULTIPLIER), _halves(_MULTIPLIER_4),
-                    _halves(inc * _INCREMENT_4 % _MOD), out)
+    hi, lo = _words(*_halves(s), *_halves(inc), _M, _M4, _halves(inc * _INCREMENT_4 % _MOD), out)
     state["state"]["state"] = (int(hi) << 64) | int(lo)
     bit_generator.state = state
     return out
